@@ -1,0 +1,789 @@
+/* telecosim: the shared FMI 2.0 co-simulation runtime (state machine, checks, storage,
+ * logging, FMU state). See runtime.h. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "runtime.h"
+
+static const double START_REAL[N_R + 1] = START_R;
+static const int START_INT[N_I + 1] = START_I;
+static const int START_BOOL[N_B + 1] = START_B;
+static const char *START_STR[N_S + 1] = START_S;
+static const char *NAME_R[N_R + 1] = NAMES_R;
+static const char *NAME_I[N_I + 1] = NAMES_I;
+static const char *NAME_B[N_B + 1] = NAMES_B;
+static const char *NAME_S[N_S + 1] = NAMES_S;
+static const int CAUS_R[N_R + 1] = CAUSALITY_R;
+static const int CAUS_I[N_I + 1] = CAUSALITY_I;
+static const int CAUS_B[N_B + 1] = CAUSALITY_B;
+static const int CAUS_S[N_S + 1] = CAUSALITY_S;
+
+/* ------------------------------------------------------------------ logging */
+
+static void vlog(Component *c, fmi2Status status, unsigned category, const char *cat_name,
+                 const char *fmt, va_list ap) {
+    char msg[1024];
+    if (!c || !c->cb.logger) return;
+    /* errors always reach the importer; other categories only when enabled */
+    if (category != LOG_ERROR && !(c->logging_on && (c->categories & category))) return;
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    c->cb.logger(c->cb.componentEnvironment, c->instance_name, status, cat_name, "%s", msg);
+}
+
+void log_error(Component *c, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c, fmi2Error, LOG_ERROR, "logStatusError", fmt, ap);
+    va_end(ap);
+}
+
+void log_warning(Component *c, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c, fmi2Warning, LOG_WARNING, "logStatusWarning", fmt, ap);
+    va_end(ap);
+}
+
+void log_event(Component *c, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c, fmi2OK, LOG_EVENTS, "logEvents", fmt, ap);
+    va_end(ap);
+}
+
+int check_nonneg(Component *c, const char *name, double value) {
+    if (value >= 0.0) return 1;
+    log_error(c, "parameter %s = %g is invalid: it must be >= 0", name, value);
+    return 0;
+}
+
+int check_positive(Component *c, const char *name, double value) {
+    if (value > 0.0) return 1;
+    log_error(c, "parameter %s = %g is invalid: it must be > 0", name, value);
+    return 0;
+}
+
+int check_range(Component *c, const char *name, double value, double lo, double hi) {
+    if (value >= lo && value <= hi) return 1;
+    log_error(c, "parameter %s = %g is invalid: it must lie in [%g, %g]", name, value, lo, hi);
+    return 0;
+}
+
+/* ------------------------------------------------------------------ buffers */
+
+int buf_push(Component *c, DynBuf *b, double value) {
+    if (b->len == b->cap) {
+        size_t cap = b->cap ? 2 * b->cap : 64;
+        double *data = realloc(b->data, cap * sizeof *data);
+        if (!data) {
+            log_error(c, "out of memory growing a buffer to %zu values", cap);
+            return 0;
+        }
+        b->data = data;
+        b->cap = cap;
+    }
+    b->data[b->len++] = value;
+    return 1;
+}
+
+void buf_drop_front(DynBuf *b, size_t n) {
+    if (n >= b->len) {
+        b->len = 0;
+        return;
+    }
+    memmove(b->data, b->data + n, (b->len - n) * sizeof *b->data);
+    b->len -= n;
+}
+
+void buf_clear(DynBuf *b) { b->len = 0; }
+
+/* ------------------------------------------------------------------ helpers */
+
+static char *dup_string(const char *s) {
+    size_t n = strlen(s ? s : "") + 1;
+    char *d = malloc(n);
+    if (d) memcpy(d, s ? s : "", n);
+    return d;
+}
+
+/* file:///a/b%20c -> /a/b c ; NULL when not a file URI */
+static char *uri_to_path(const char *uri) {
+    const char *p;
+    char *out, *o;
+    if (!uri || strncmp(uri, "file:", 5) != 0) return NULL;
+    p = uri + 5;
+    if (strncmp(p, "///", 3) == 0) p += 2;
+    else if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    out = malloc(strlen(p) + 1);
+    if (!out) return NULL;
+    for (o = out; *p; p++) {
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            *o++ = (char)strtol(hex, NULL, 16);
+            p += 2;
+        } else {
+            *o++ = *p;
+        }
+    }
+    *o = 0;
+    return out;
+}
+
+static void set_defaults(Component *c) {
+    int k;
+    memcpy(c->r, START_REAL, sizeof c->r);
+    memcpy(c->i, START_INT, sizeof c->i);
+    memcpy(c->b, START_BOOL, sizeof c->b);
+    for (k = 0; k < N_S; k++) {
+        free(c->s[k]);
+        c->s[k] = dup_string(START_STR[k]);
+    }
+    memset(c->dr, 0, sizeof c->dr);
+    memset(c->dr_set, 0, sizeof c->dr_set);
+    memset(&c->m, 0, sizeof c->m);
+    for (k = 0; k < MODEL_NBUF; k++) buf_clear(&c->buf[k]);
+    c->time = c->start_time = 0.0;
+    c->outputs_dirty = 1;
+    c->setup_dirty = 1;
+}
+
+static int ensure_setup(Component *c) {
+    if (c->setup_dirty) {
+        if (model_setup(c) != 0) {
+            c->state = ST_ERROR;
+            return 0;
+        }
+        c->setup_dirty = 0;
+        c->outputs_dirty = 1;
+    }
+    return 1;
+}
+
+static int ensure_outputs(Component *c) {
+    if (c->state != ST_INIT && c->state != ST_STEP) return 1;
+    if (!ensure_setup(c)) return 0;
+    if (c->outputs_dirty) {
+        model_outputs(c);
+        c->outputs_dirty = 0;
+    }
+    return 1;
+}
+
+#define CHECK_COMPONENT(c, fname)                                   \
+    do {                                                            \
+        if (!(c)) return fmi2Error;                                 \
+        if ((c)->state == ST_ERROR) {                               \
+            log_error((c), fname ": the instance is in the error state; call fmi2Reset"); \
+            return fmi2Error;                                       \
+        }                                                           \
+    } while (0)
+
+/* ------------------------------------------------------------------ FMI 2.0 API */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t n,
+                               const fmi2String categories[]) {
+    Component *c = comp;
+    size_t k;
+    if (!c) return fmi2Error;
+    c->logging_on = loggingOn;
+    if (n == 0) {
+        c->categories = loggingOn ? LOG_ALL : LOG_ERROR;
+        return fmi2OK;
+    }
+    c->categories = LOG_ERROR;
+    for (k = 0; k < n; k++) {
+        const char *cat = categories[k];
+        if (!cat) continue;
+        if (!strcmp(cat, "logStatusError")) c->categories |= LOG_ERROR;
+        else if (!strcmp(cat, "logStatusWarning")) c->categories |= LOG_WARNING;
+        else if (!strcmp(cat, "logEvents")) c->categories |= LOG_EVENTS;
+        else if (!strcmp(cat, "logAll")) c->categories |= LOG_ALL;
+        else {
+            log_error(c, "fmi2SetDebugLogging: unknown log category '%s'", cat);
+            return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    Component *c;
+    (void)visible;
+    if (!functions || !instanceName) return NULL;
+    c = calloc(1, sizeof *c);
+    if (!c) return NULL;
+    c->cb = *functions;
+    c->instance_name = dup_string(instanceName);
+    c->logging_on = loggingOn;
+    c->categories = loggingOn ? LOG_ALL : LOG_ERROR;
+    if (fmuType != fmi2CoSimulation) {
+        log_error(c, "fmi2Instantiate: %s supports co-simulation only", MODEL_IDENTIFIER_STRING);
+        goto fail;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        log_error(c, "fmi2Instantiate: GUID %s does not match the binary's %s: rebuild the FMU",
+                  fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+        goto fail;
+    }
+    c->resources = uri_to_path(fmuResourceLocation);
+    set_defaults(c);
+    c->state = ST_INSTANTIATED;
+    return c;
+fail:
+    free(c->instance_name);
+    free(c);
+    return NULL;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    Component *c = comp;
+    int k;
+    if (!c) return;
+    for (k = 0; k < N_S; k++) free(c->s[k]);
+    for (k = 0; k < MODEL_NBUF; k++) free(c->buf[k].data);
+    free(c->resources);
+    free(c->instance_name);
+    free(c);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime, fmi2Boolean stopTimeDefined,
+                               fmi2Real stopTime) {
+    Component *c = comp;
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    CHECK_COMPONENT(c, "fmi2SetupExperiment");
+    if (c->state != ST_INSTANTIATED) {
+        log_error(c, "fmi2SetupExperiment: only allowed after fmi2Instantiate");
+        return fmi2Error;
+    }
+    if (!isfinite(startTime)) {
+        log_error(c, "fmi2SetupExperiment: start time must be finite");
+        return fmi2Error;
+    }
+    c->time = c->start_time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    Component *c = comp;
+    CHECK_COMPONENT(c, "fmi2EnterInitializationMode");
+    if (c->state != ST_INSTANTIATED) {
+        log_error(c, "fmi2EnterInitializationMode: only allowed after fmi2Instantiate");
+        return fmi2Error;
+    }
+    c->state = ST_INIT;
+    c->setup_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    Component *c = comp;
+    CHECK_COMPONENT(c, "fmi2ExitInitializationMode");
+    if (c->state != ST_INIT) {
+        log_error(c, "fmi2ExitInitializationMode: not in initialization mode");
+        return fmi2Error;
+    }
+    if (!ensure_setup(c)) return fmi2Error;
+    c->state = ST_STEP;
+    log_event(c, "initialised at t = %g", c->time);
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp) {
+    Component *c = comp;
+    if (!c) return fmi2Error;
+    c->state = ST_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    Component *c = comp;
+    if (!c) return fmi2Error;
+    set_defaults(c);
+    c->state = ST_INSTANTIATED;
+    log_event(c, "reset");
+    return fmi2OK;
+}
+
+/* ---- getters and setters ---- */
+
+static int check_vr(Component *c, const char *fname, fmi2ValueReference vr, int n) {
+    if (n <= 0 || vr >= (fmi2ValueReference)n) {
+        log_error(c, "%s: unknown value reference %u", fname, vr);
+        return 0;
+    }
+    return 1;
+}
+
+static int settable(Component *c, const char *fname, const char *name, int causality) {
+    if (causality == CAUS_INPUT) return c->state != ST_TERMINATED;
+    if (causality == CAUS_PARAMETER) {
+        if (c->state == ST_INSTANTIATED || c->state == ST_INIT) return 1;
+        log_error(c, "%s: parameter %s can only be set before initialization ends", fname, name);
+        return 0;
+    }
+    log_error(c, "%s: %s is not an input or a parameter", fname, name);
+    return 0;
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2GetReal");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    if (!ensure_outputs(c)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2GetReal", vr[k], N_R)) return fmi2Error;
+        value[k] = c->r[vr[k]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2GetInteger");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    if (!ensure_outputs(c)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2GetInteger", vr[k], N_I)) return fmi2Error;
+        value[k] = c->i[vr[k]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2GetBoolean");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    if (!ensure_outputs(c)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2GetBoolean", vr[k], N_B)) return fmi2Error;
+        value[k] = c->b[vr[k]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2GetString");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2GetString", vr[k], N_S)) return fmi2Error;
+        value[k] = c->s[vr[k]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2SetReal");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2SetReal", vr[k], N_R)) return fmi2Error;
+        if (!settable(c, "fmi2SetReal", NAME_R[vr[k]], CAUS_R[vr[k]])) return fmi2Error;
+        if (!isfinite(value[k])) {
+            log_error(c, "fmi2SetReal: %s %s = %g is not finite; the value was rejected",
+                      CAUS_R[vr[k]] == CAUS_INPUT ? "input" : "parameter", NAME_R[vr[k]], value[k]);
+            return fmi2Error;
+        }
+        if (CAUS_R[vr[k]] == CAUS_PARAMETER && c->r[vr[k]] != value[k]) c->setup_dirty = 1;
+        c->r[vr[k]] = value[k];
+    }
+    c->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2SetInteger");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2SetInteger", vr[k], N_I)) return fmi2Error;
+        if (!settable(c, "fmi2SetInteger", NAME_I[vr[k]], CAUS_I[vr[k]])) return fmi2Error;
+        if (CAUS_I[vr[k]] == CAUS_PARAMETER) c->setup_dirty = 1;
+        c->i[vr[k]] = value[k];
+    }
+    c->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2SetBoolean");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2SetBoolean", vr[k], N_B)) return fmi2Error;
+        if (!settable(c, "fmi2SetBoolean", NAME_B[vr[k]], CAUS_B[vr[k]])) return fmi2Error;
+        if (CAUS_B[vr[k]] == CAUS_PARAMETER) c->setup_dirty = 1;
+        c->b[vr[k]] = value[k] ? 1 : 0;
+    }
+    c->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2SetString");
+    if (nvr && (!vr || !value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        char *copy;
+        if (!check_vr(c, "fmi2SetString", vr[k], N_S)) return fmi2Error;
+        if (!settable(c, "fmi2SetString", NAME_S[vr[k]], CAUS_S[vr[k]])) return fmi2Error;
+        copy = dup_string(value[k]);
+        if (!copy) return fmi2Error;
+        free(c->s[vr[k]]);
+        c->s[vr[k]] = copy;
+        if (CAUS_S[vr[k]] == CAUS_PARAMETER) c->setup_dirty = 1;
+    }
+    c->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+/* ---- FMU state: a full deep copy of the component's values, model data and buffers ---- */
+
+typedef struct {
+    RunState state;
+    double time, start_time;
+    double r[N_R + 1];
+    int i[N_I + 1];
+    int b[N_B + 1];
+    double dr[N_R + 1];
+    int dr_set[N_R + 1];
+    int outputs_dirty, setup_dirty;
+    ModelData m;
+    char *s[N_S + 1];
+    DynBuf buf[MODEL_NBUF + 1];
+} Snapshot;
+
+static void snapshot_free(Snapshot *snap) {
+    int k;
+    if (!snap) return;
+    for (k = 0; k < N_S; k++) free(snap->s[k]);
+    for (k = 0; k < MODEL_NBUF; k++) free(snap->buf[k].data);
+    free(snap);
+}
+
+static int copy_buf(DynBuf *dst, const DynBuf *src) {
+    double *data = NULL;
+    if (src->len) {
+        data = malloc(src->len * sizeof *data);
+        if (!data) return 0;
+        memcpy(data, src->data, src->len * sizeof *data);
+    }
+    free(dst->data);
+    dst->data = data;
+    dst->len = dst->cap = src->len;
+    return 1;
+}
+
+/* copy everything but strings and buffers, which need deep copies */
+#define COPY_FLAT(dst, src)                         \
+    do {                                            \
+        (dst)->state = (src)->state;                \
+        (dst)->time = (src)->time;                  \
+        (dst)->start_time = (src)->start_time;      \
+        memcpy((dst)->r, (src)->r, sizeof (dst)->r); \
+        memcpy((dst)->i, (src)->i, sizeof (dst)->i); \
+        memcpy((dst)->b, (src)->b, sizeof (dst)->b); \
+        memcpy((dst)->dr, (src)->dr, sizeof (dst)->dr); \
+        memcpy((dst)->dr_set, (src)->dr_set, sizeof (dst)->dr_set); \
+        (dst)->outputs_dirty = (src)->outputs_dirty; \
+        (dst)->setup_dirty = (src)->setup_dirty;    \
+        (dst)->m = (src)->m;                        \
+    } while (0)
+
+static int snapshot_take(Component *c, Snapshot *snap) {
+    int k;
+    COPY_FLAT(snap, c);
+    for (k = 0; k < N_S; k++) {
+        free(snap->s[k]);
+        snap->s[k] = dup_string(c->s[k]);
+        if (!snap->s[k]) return 0;
+    }
+    for (k = 0; k < MODEL_NBUF; k++)
+        if (!copy_buf(&snap->buf[k], &c->buf[k])) return 0;
+    return 1;
+}
+
+static int snapshot_restore(Component *c, const Snapshot *snap) {
+    int k;
+    COPY_FLAT(c, snap);
+    for (k = 0; k < N_S; k++) {
+        char *copy = dup_string(snap->s[k]);
+        if (!copy) return 0;
+        free(c->s[k]);
+        c->s[k] = copy;
+    }
+    for (k = 0; k < MODEL_NBUF; k++) {
+        size_t keep = c->buf[k].cap;
+        if (snap->buf[k].len > keep) {
+            if (!copy_buf(&c->buf[k], &snap->buf[k])) return 0;
+        } else {
+            if (snap->buf[k].len)
+                memcpy(c->buf[k].data, snap->buf[k].data, snap->buf[k].len * sizeof(double));
+            c->buf[k].len = snap->buf[k].len;
+        }
+    }
+    return 1;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
+    Component *c = comp;
+    Snapshot *snap;
+    if (!c || !state) return fmi2Error;
+    snap = *state ? (Snapshot *)*state : calloc(1, sizeof *snap);
+    if (!snap || !snapshot_take(c, snap)) {
+        log_error(c, "fmi2GetFMUstate: out of memory");
+        if (!*state) snapshot_free(snap);
+        return fmi2Error;
+    }
+    *state = snap;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
+    Component *c = comp;
+    if (!c || !state) return fmi2Error;
+    if (!snapshot_restore(c, state)) {
+        log_error(c, "fmi2SetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
+    (void)comp;
+    if (!state) return fmi2Error;
+    snapshot_free(*state);
+    *state = NULL;
+    return fmi2OK;
+}
+
+/* serialised layout: magic, flat snapshot bytes, then per string (len, bytes), per buffer
+ * (len, doubles). Pointers inside the flat part are ignored on reading. */
+static const char MAGIC[8] = "TCSIMST1";
+
+static size_t serialized_size(const Snapshot *snap) {
+    size_t n = sizeof MAGIC + sizeof *snap;
+    int k;
+    for (k = 0; k < N_S; k++) n += sizeof(size_t) + strlen(snap->s[k]) + 1;
+    for (k = 0; k < MODEL_NBUF; k++) n += sizeof(size_t) + snap->buf[k].len * sizeof(double);
+    return n;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state, size_t *size) {
+    (void)comp;
+    if (!state || !size) return fmi2Error;
+    *size = serialized_size(state);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byte bytes[],
+                                 size_t size) {
+    Component *c = comp;
+    const Snapshot *snap = state;
+    char *p = bytes;
+    int k;
+    if (!c || !snap || !bytes) return fmi2Error;
+    if (size < serialized_size(snap)) {
+        log_error(c, "fmi2SerializeFMUstate: buffer of %zu bytes is too small", size);
+        return fmi2Error;
+    }
+    memcpy(p, MAGIC, sizeof MAGIC); p += sizeof MAGIC;
+    memcpy(p, snap, sizeof *snap); p += sizeof *snap;
+    for (k = 0; k < N_S; k++) {
+        size_t n = strlen(snap->s[k]) + 1;
+        memcpy(p, &n, sizeof n); p += sizeof n;
+        memcpy(p, snap->s[k], n); p += n;
+    }
+    for (k = 0; k < MODEL_NBUF; k++) {
+        size_t n = snap->buf[k].len;
+        memcpy(p, &n, sizeof n); p += sizeof n;
+        if (n) memcpy(p, snap->buf[k].data, n * sizeof(double));
+        p += n * sizeof(double);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state) {
+    Component *c = comp;
+    const char *p = bytes, *end = bytes + size;
+    Snapshot *snap;
+    int k;
+    if (!c || !bytes || !state) return fmi2Error;
+    if (size < sizeof MAGIC + sizeof *snap || memcmp(p, MAGIC, sizeof MAGIC) != 0) {
+        log_error(c, "fmi2DeSerializeFMUstate: the bytes are not a serialised %s state",
+                  MODEL_IDENTIFIER_STRING);
+        return fmi2Error;
+    }
+    p += sizeof MAGIC;
+    snap = calloc(1, sizeof *snap);
+    if (!snap) return fmi2Error;
+    memcpy(snap, p, sizeof *snap); p += sizeof *snap;
+    memset(snap->s, 0, sizeof snap->s);
+    memset(snap->buf, 0, sizeof snap->buf);
+    for (k = 0; k < N_S; k++) {
+        size_t n;
+        if (p + sizeof n > end) goto corrupt;
+        memcpy(&n, p, sizeof n); p += sizeof n;
+        if (n == 0 || p + n > end || p[n - 1] != 0) goto corrupt;
+        snap->s[k] = dup_string(p); p += n;
+    }
+    for (k = 0; k < MODEL_NBUF; k++) {
+        size_t n;
+        if (p + sizeof n > end) goto corrupt;
+        memcpy(&n, p, sizeof n); p += sizeof n;
+        if (p + n * sizeof(double) > end) goto corrupt;
+        snap->buf[k].data = n ? malloc(n * sizeof(double)) : NULL;
+        if (n && !snap->buf[k].data) goto corrupt;
+        if (n) memcpy(snap->buf[k].data, p, n * sizeof(double));
+        snap->buf[k].len = snap->buf[k].cap = n;
+        p += n * sizeof(double);
+    }
+    if (*state) snapshot_free(*state);
+    *state = snap;
+    return fmi2OK;
+corrupt:
+    log_error(c, "fmi2DeSerializeFMUstate: the serialised state is truncated or corrupt");
+    snapshot_free(snap);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vu[],
+                                        size_t nu, const fmi2ValueReference vk[], size_t nk,
+                                        const fmi2Real dvk[], fmi2Real dvu[]) {
+    (void)vu; (void)nu; (void)vk; (void)nk; (void)dvk; (void)dvu;
+    log_error(comp, "fmi2GetDirectionalDerivative: not provided");
+    return fmi2Error;
+}
+
+/* ---- co-simulation ---- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    Component *c = comp;
+    size_t k;
+    CHECK_COMPONENT(c, "fmi2SetRealInputDerivatives");
+    for (k = 0; k < nvr; k++) {
+        if (!check_vr(c, "fmi2SetRealInputDerivatives", vr[k], N_R)) return fmi2Error;
+        if (CAUS_R[vr[k]] != CAUS_INPUT) {
+            log_error(c, "fmi2SetRealInputDerivatives: %s is not an input", NAME_R[vr[k]]);
+            return fmi2Error;
+        }
+        if (!isfinite(value[k])) {
+            log_error(c, "fmi2SetRealInputDerivatives: derivative of %s is not finite", NAME_R[vr[k]]);
+            return fmi2Error;
+        }
+        if (order[k] == 1) {
+            c->dr[vr[k]] = value[k];
+            c->dr_set[vr[k]] = 1;
+        } else if (order[k] < 1) {
+            log_error(c, "fmi2SetRealInputDerivatives: order %d of %s is invalid", order[k], NAME_R[vr[k]]);
+            return fmi2Error;
+        } /* higher orders are accepted and not used (maxInputDerivativeOrder is 1 in use) */
+    }
+    c->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    log_error(comp, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    Component *c = comp;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK_COMPONENT(c, "fmi2DoStep");
+    if (c->state != ST_STEP) {
+        log_error(c, "fmi2DoStep: call fmi2ExitInitializationMode first");
+        return fmi2Error;
+    }
+    if (!(h >= 0.0) || !isfinite(h)) {
+        log_error(c, "fmi2DoStep: communication step size %g must be finite and >= 0", h);
+        return fmi2Error;
+    }
+    if (fabs(t - c->time) > 1e-9 * (1.0 + fabs(t))) {
+        log_error(c, "fmi2DoStep: communication point %.17g differs from the FMU time %.17g", t, c->time);
+        return fmi2Error;
+    }
+    if (!ensure_outputs(c)) return fmi2Error; /* the step starts from consistent outputs */
+    if (model_step(c, t, h) != 0) {
+        c->state = ST_ERROR;
+        return fmi2Error;
+    }
+    c->time = t + h;
+    memset(c->dr_set, 0, sizeof c->dr_set);
+    c->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) {
+    log_error(comp, "fmi2CancelStep: steps are synchronous and cannot be cancelled");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s;
+    if (!comp || !value) return fmi2Error;
+    *value = fmi2OK;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    Component *c = comp;
+    if (!c || !value) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime) {
+        *value = c->time;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)comp; (void)s; (void)value;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
+    if (!comp || !value) return fmi2Error;
+    if (s == fmi2Terminated) {
+        *value = fmi2False;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
+    (void)comp; (void)s; (void)value;
+    return fmi2Discard;
+}

@@ -1,0 +1,124 @@
+"""Compile the C components into FMI 2.0 co-simulation FMUs in ``fmus/``.
+
+A component is rebuilt only when one of its inputs changed: its folder, the shared runtime
+(``components/common``), the spec generator, or the compiler flags. The hash of those inputs
+is stored inside the FMU (``sources/build.hash``) so a fresh checkout with up-to-date FMUs
+does not rebuild.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import fmpy
+
+from .spec import COMPONENTS_DIR, FMUS_DIR, c_header, component_names, load_spec, model_description
+
+COMMON_DIR = COMPONENTS_DIR / "common"
+FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
+          "-Wall", "-Wextra", "-Werror", "-D_POSIX_C_SOURCE=200809L"]
+FMI_HEADER_FILES = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+
+class BuildError(Exception):
+    """A component failed to compile (the message holds gcc's output)."""
+
+
+@dataclass
+class BuildResult:
+    name: str
+    fmu: Path
+    rebuilt: bool
+
+
+def _sources(name: str) -> list[Path]:
+    folder = COMPONENTS_DIR / name
+    files = sorted(folder.rglob("*"))
+    return [p for p in files if p.is_file()]
+
+
+def _common_sources() -> list[Path]:
+    return sorted(p for p in COMMON_DIR.glob("*") if p.suffix in (".c", ".h"))
+
+
+def source_hash(name: str) -> str:
+    """Hash of everything a component's FMU is built from."""
+    digest = hashlib.sha256()
+    generator = Path(__file__).parent / "spec.py"
+    for path in _sources(name) + _common_sources() + [generator, Path(__file__)]:
+        digest.update(str(path.relative_to(COMPONENTS_DIR.parent)).encode())
+        digest.update(path.read_bytes())
+    digest.update(" ".join(CFLAGS).encode())
+    return digest.hexdigest()
+
+
+def fmu_path(name: str) -> Path:
+    return FMUS_DIR / f"{name}.fmu"
+
+
+def is_up_to_date(name: str) -> bool:
+    """True when ``fmus/<name>.fmu`` was built from the current sources."""
+    path = fmu_path(name)
+    if not path.is_file():
+        return False
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.read("sources/build.hash").decode() == source_hash(name)
+    except (KeyError, zipfile.BadZipFile):
+        return False
+
+
+def build_component(name: str, force: bool = False) -> BuildResult:
+    """Build one component into ``fmus/<name>.fmu`` (skipped when up to date)."""
+    if not force and is_up_to_date(name):
+        return BuildResult(name, fmu_path(name), False)
+    spec = load_spec(name)
+    folder = COMPONENTS_DIR / name
+    with tempfile.TemporaryDirectory(prefix=f"telecosim-{name}-") as tmp:
+        tmp = Path(tmp)
+        src = tmp / "sources"
+        src.mkdir()
+        for path in _common_sources() + [p for p in _sources(name) if p.suffix in (".c", ".h")]:
+            shutil.copy2(path, src / path.name)
+        for header in FMI_HEADER_FILES:
+            shutil.copy2(FMI_HEADERS / header, src / header)
+        (src / "vr.h").write_text(c_header(spec))
+        (src / "spec.toml").write_text(spec.path.read_text())
+        c_files = sorted(p.name for p in src.glob("*.c"))
+        (src / "build.sh").write_text(
+            "#!/bin/sh\n# Rebuild the shared library of this FMU from its sources (Linux, gcc).\n"
+            f"cd \"$(dirname \"$0\")\" && gcc {' '.join(CFLAGS)} -I. -o {name}.so {' '.join(c_files)} -lm\n")
+        (src / "build.hash").write_text(source_hash(name))
+        binary = tmp / "binaries" / "linux64" / f"{name}.so"
+        binary.parent.mkdir(parents=True)
+        command = ["gcc", *CFLAGS, f"-I{src}", "-o", str(binary), *[str(src / f) for f in c_files], "-lm"]
+        result = subprocess.run(command, capture_output=True, text=True)
+        if result.returncode != 0:
+            raise BuildError(f"gcc failed for component {name}:\n{result.stderr}")
+        (tmp / "modelDescription.xml").write_text(model_description(spec))
+        FMUS_DIR.mkdir(exist_ok=True)
+        target = fmu_path(name)
+        partial = target.with_suffix(".fmu.part")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.write(tmp / "modelDescription.xml", "modelDescription.xml")
+            archive.write(binary, f"binaries/linux64/{name}.so")
+            for path in sorted(src.iterdir()):
+                archive.write(path, f"sources/{path.name}")
+            resources = folder / "resources"
+            for path in sorted(resources.rglob("*")) if resources.is_dir() else []:
+                if path.is_file():
+                    archive.write(path, f"resources/{path.relative_to(resources)}")
+        partial.replace(target)
+    return BuildResult(name, fmu_path(name), True)
+
+
+def build_all(names: list[str] | None = None, force: bool = False) -> list[BuildResult]:
+    """Build the named components (all by default); only what changed is recompiled."""
+    return [build_component(name, force) for name in (names or component_names())]

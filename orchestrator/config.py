@@ -1,0 +1,175 @@
+"""Load TOML documents (system and study configs) with command-line overrides.
+
+Every user-facing error is a :class:`ConfigError` that names the file, the dotted key, the
+line (where it can be found in the text) and what would fix it. The CLI prints it without a
+traceback.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+
+class ConfigError(Exception):
+    """A user's mistake in a config file or an override.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong.
+    path : str or Path, optional
+        The file the error is in.
+    key : str, optional
+        The dotted key, e.g. ``components.channel.T1``.
+    line : int, optional
+        1-based line number in ``path``.
+    fix : str, optional
+        What would fix it.
+    """
+
+    def __init__(self, message, path=None, key=None, line=None, fix=None):
+        self.message, self.path, self.key, self.line, self.fix = message, path, key, line, fix
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        where = str(self.path) if self.path else "<config>"
+        if self.line:
+            where += f":{self.line}"
+        text = f"{where}: "
+        if self.key:
+            text += f"[{self.key}] "
+        text += self.message
+        if self.fix:
+            text += f" Fix: {self.fix}"
+        return text
+
+
+@dataclass
+class Document:
+    """A parsed TOML document with its source text, for error locations."""
+
+    data: dict
+    path: Path | None = None
+    text: str = ""
+    overridden: set = field(default_factory=set)
+
+    def line_of(self, key: str) -> int | None:
+        """Best-effort line of a dotted key in the source text (None if not found)."""
+        if not self.text or key in self.overridden:
+            return None
+        parts = key.split(".")
+        lines = self.text.splitlines()
+        table_re = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+\s*$")
+        current: list[str] = []
+        for number, line in enumerate(lines, start=1):
+            match = table_re.match(line)
+            if match:
+                current = [p.strip().strip('"') for p in match.group(1).split(".")]
+                if current == parts:
+                    return number
+                continue
+            assign = re.match(r"^\s*([A-Za-z0-9_\-\"\.]+)\s*=", line)
+            if assign:
+                name = [p.strip().strip('"') for p in assign.group(1).split(".")]
+                if current + name == parts:
+                    return number
+        # fall back to the table that holds the key
+        if len(parts) > 1:
+            return self.line_of(".".join(parts[:-1]))
+        return None
+
+    def error(self, message: str, key: str | None = None, fix: str | None = None) -> ConfigError:
+        """Build a :class:`ConfigError` located at ``key`` in this document."""
+        return ConfigError(message, self.path, key, self.line_of(key) if key else None, fix)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """Value at a dotted key, or ``default``."""
+        node: Any = self.data
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                return default
+            node = node[part]
+        return node
+
+    def number(self, key: str, default: float | None = None, *, minimum: float | None = None,
+               positive: bool = False, integer: bool = False) -> float:
+        """A finite number at ``key`` (checked), or ``default`` when the key is absent."""
+        value = self.get(key, None)
+        if value is None:
+            if default is None:
+                raise self.error("is required.", key, f"add `{key.split('.')[-1]} = <number>`.")
+            return default
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(f"must be a number, got {value!r}.", key, "write a plain number.")
+        if not math.isfinite(value):
+            raise self.error(f"must be finite, got {value!r}.", key, "write a finite number.")
+        if integer and value != int(value):
+            raise self.error(f"must be an integer, got {value!r}.", key, "write a whole number.")
+        if positive and value <= 0:
+            raise self.error(f"must be > 0, got {value!r}.", key, "use a positive value.")
+        if minimum is not None and value < minimum:
+            raise self.error(f"must be >= {minimum}, got {value!r}.", key,
+                             f"use a value of at least {minimum}.")
+        return int(value) if integer else value
+
+
+def parse_value(text: str) -> Any:
+    """Parse an override's value as a TOML value; a bare word is a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(data: dict, overrides: Iterable[str], source: str = "--set") -> set:
+    """Apply ``DOTTED.PATH=VALUE`` overrides to ``data`` in place; return the keys set."""
+    keys = set()
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} has no '='.", source, None, None,
+                              "write --set DOTTED.PATH=VALUE, e.g. --set components.channel.T1=0.02.")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        parts = key.split(".")
+        if not key or any(not p for p in parts):
+            raise ConfigError(f"override {item!r} has an empty key part.", source, key or None)
+        node = data
+        for part in parts[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"cannot set {key}: {part!r} is a value, not a table.",
+                                  source, key, None, "override the value itself or a sibling key.")
+            node = child
+        node[parts[-1]] = parse_value(text.strip())
+        keys.add(key)
+    return keys
+
+
+def load_document(path: str | Path, overrides: Iterable[str] = ()) -> Document:
+    """Read a TOML file and apply overrides.
+
+    Raises
+    ------
+    ConfigError
+        When the file is missing or not valid TOML (with the line), or an override is malformed.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("file not found.", path, fix="check the path (configs/ holds the shipped ones).")
+    text = path.read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        match = re.search(r"line (\d+)", str(exc))
+        raise ConfigError(f"not valid TOML: {exc}.", path, None,
+                          int(match.group(1)) if match else None,
+                          "correct the TOML syntax at that line.") from None
+    data = copy.deepcopy(data)
+    overridden = apply_overrides(data, overrides)
+    return Document(data=data, path=path, text=text, overridden=overridden)
