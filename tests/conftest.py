@@ -1,8 +1,21 @@
-"""Shared fixtures: the FMUs are built once per test session (incrementally)."""
+"""Shared fixtures: FMUs are built on demand, once per test session (incrementally)."""
 
 import pytest
 
-from orchestrator.build import build_all
+from orchestrator.build import build_all, build_component
+
+
+@pytest.fixture(scope="session")
+def fmu():
+    """Return a function ``fmu(name) -> path`` that builds one component when needed."""
+    built = {}
+
+    def get(name):
+        if name not in built:
+            built[name] = str(build_component(name).fmu)
+        return built[name]
+
+    return get
 
 
 @pytest.fixture(scope="session")
