@@ -22,3 +22,101 @@ def fmu():
 def fmus():
     """Build every component; return {name: path of its FMU}."""
     return {result.name: str(result.fmu) for result in build_all()}
+
+
+class Slave:
+    """One FMU instance driven step by step through fmpy's ``FMU2Slave``.
+
+    Log messages of the instance are collected in ``messages`` (formatted, one string each).
+
+    Parameters
+    ----------
+    path : str
+        Path of the ``.fmu``.
+    unzip_dir : str
+        Folder the FMU was extracted to.
+    instance : str
+        Instance name.
+    """
+
+    def __init__(self, path, unzip_dir, instance="instance"):
+        from ctypes import byref
+
+        from fmpy import read_model_description
+        from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
+                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE, free)
+        from fmpy.logging import addLoggerProxy
+
+        description = read_model_description(path)
+        self.variables = {v.name: v for v in description.modelVariables}
+        self.messages = []
+        self._logger = fmi2CallbackLoggerTYPE(
+            lambda env, name, status, category, message: self.messages.append(message.decode()))
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._callbacks))
+        self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
+                             modelIdentifier=description.coSimulation.modelIdentifier,
+                             instanceName=instance)
+        self.fmu.instantiate(callbacks=self._callbacks)
+        self.time = 0.0
+
+    def vr(self, name):
+        """Value reference of a variable."""
+        return self.variables[name].valueReference
+
+    def set(self, **values):
+        """Set variables by name (the type is taken from the model description)."""
+        for name, value in values.items():
+            kind = self.variables[name].type
+            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                      "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[kind]
+            setter([self.vr(name)], [value])
+        return self
+
+    def initialize(self, start=0.0, **parameters):
+        """Set up the experiment at ``start``, set parameters and initialise (raises on error)."""
+        self.time = start
+        self.fmu.setupExperiment(startTime=start)
+        self.fmu.enterInitializationMode()
+        self.set(**parameters)
+        self.fmu.exitInitializationMode()
+        return self
+
+    def get(self, *names):
+        """Real values of the named variables (a float for one name, else a list)."""
+        values = self.fmu.getReal([self.vr(n) for n in names])
+        return values[0] if len(names) == 1 else values
+
+    def derivatives(self, **values):
+        """Set first derivatives of Real inputs for the coming step."""
+        self.fmu.setRealInputDerivatives([self.vr(n) for n in values], [1] * len(values),
+                                         list(values.values()))
+
+    def step(self, h):
+        """Advance one communication step of size ``h``."""
+        self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        self.time += h
+
+
+@pytest.fixture(scope="session")
+def slave(fmu, tmp_path_factory):
+    """Return ``slave(name, instance=...) -> Slave``: an instantiated (not initialised) FMU."""
+    from fmpy import extract
+
+    folders = {}
+    instances = []
+
+    def make(name, instance="instance"):
+        path = fmu(name)
+        if name not in folders:
+            folders[name] = extract(path, unzipdir=str(tmp_path_factory.mktemp(name)))
+        instances.append(Slave(path, folders[name], instance))
+        return instances[-1]
+
+    yield make
+    for instance in instances:
+        instance.fmu.freeInstance()
