@@ -1,0 +1,191 @@
+"""Human FMU: intended-motion profiles and the arm impedance law, against numpy/scipy."""
+
+import numpy as np
+import pytest
+import scipy.signal
+from fmpy.fmi1 import FMICallException
+
+from orchestrator.spec import COMPONENTS_DIR
+
+H = 1e-3          # communication step
+STOP = 3.0        # long enough to cover t_start, the ramp/sweep and the hold after it
+COMMON = dict(amplitude=0.01, offset=0.003, t_start=0.2, duration=1.5, K_h=0.0, B_h=0.0)
+# Tolerance of profile comparisons: both sides evaluate the same closed forms in double
+# precision; sin/cos of phases up to ~100 rad lose a few ulps of the phase, so 1e-12 m
+# (1e-10 relative to the 1 cm amplitude) leaves ample margin and catches any formula error.
+TOL = 1e-12
+
+
+def run_profile(slave, steps=int(round(STOP / H)), **parameters):
+    """Times and (x_d, xdot_d) at each communication point, inputs x_m = xdot_m = 0."""
+    human = slave("Human").initialize(**{**COMMON, **parameters})
+    t, x, v = [], [], []
+    for _ in range(steps + 1):
+        t.append(human.time)
+        xd, vd = human.get("x_d", "xdot_d")
+        x.append(xd)
+        v.append(vd)
+        human.step(H)
+    return np.array(t), np.array(x), np.array(v)
+
+
+def test_constant_step_ramp(slave):
+    A, x0, t0, D = COMMON["amplitude"], COMMON["offset"], COMMON["t_start"], COMMON["duration"]
+    t, x, v = run_profile(slave, profile="constant")
+    assert np.all(x == x0) and np.all(v == 0.0)
+    t, x, v = run_profile(slave, profile="step")
+    np.testing.assert_allclose(x, np.where(t >= t0, x0 + A, x0), rtol=0, atol=TOL)
+    assert np.all(v == 0.0)
+    t, x, v = run_profile(slave, profile="ramp")
+    tau = t - t0
+    np.testing.assert_allclose(x, x0 + A * np.clip(tau / D, 0.0, 1.0), rtol=0, atol=TOL)
+    np.testing.assert_allclose(v, np.where((tau >= 0) & (tau < D), A / D, 0.0), rtol=0, atol=TOL)
+
+
+def test_sine(slave):
+    A, x0, t0, w = COMMON["amplitude"], COMMON["offset"], COMMON["t_start"], 7.0
+    t, x, v = run_profile(slave, profile="sine", frequency=w)
+    tau = t - t0
+    on = tau >= 0
+    np.testing.assert_allclose(x, x0 + np.where(on, A * np.sin(w * tau), 0.0), rtol=0, atol=TOL)
+    np.testing.assert_allclose(v, np.where(on, A * w * np.cos(w * tau), 0.0), rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("profile, method", [("chirp_lin", "linear"), ("chirp_log", "logarithmic")])
+def test_chirp_against_scipy(slave, profile, method):
+    """During the sweep x_d matches scipy.signal.chirp (in Hz, cosine phase -90 deg = sine);
+    after it the profile is a sine at w1 continuing the phase; xdot_d is the derivative."""
+    A, x0, t0, D = COMMON["amplitude"], COMMON["offset"], COMMON["t_start"], COMMON["duration"]
+    w0, w1 = 2.0, 30.0
+    t, x, v = run_profile(slave, profile=profile, w0=w0, w1=w1)
+    tau = t - t0
+    sweep = (tau >= 0) & (tau <= D)
+    expected = A * scipy.signal.chirp(tau[sweep], w0 / (2 * np.pi), D, w1 / (2 * np.pi),
+                                      method=method, phi=-90.0)
+    np.testing.assert_allclose(x[sweep], x0 + expected, rtol=0, atol=1e-11)
+    # after the sweep: A sin(phi_D + w1 (tau - D)), phi_D read from the end of the sweep
+    phase_end = (w0 * D + (w1 - w0) * D / 2 if method == "linear"
+                 else w0 * D * (w1 / w0 - 1) / np.log(w1 / w0))
+    after = tau > D
+    np.testing.assert_allclose(x[after], x0 + A * np.sin(phase_end + w1 * (tau[after] - D)),
+                               rtol=0, atol=1e-11)
+    # xdot_d = A w(tau) cos(phase): scipy's cosine chirp times the instantaneous frequency
+    s = np.clip(tau, 0.0, D) / D
+    w = w0 + (w1 - w0) * s if method == "linear" else w0 * (w1 / w0) ** s
+    cosine = scipy.signal.chirp(tau[sweep], w0 / (2 * np.pi), D, w1 / (2 * np.pi), method=method)
+    np.testing.assert_allclose(v[sweep], A * w[sweep] * cosine, rtol=0, atol=1e-10)
+
+
+def test_multisine(slave):
+    """Log-spaced frequencies with Schroeder phases; the peak over one period of w0 is the
+    amplitude (within the 64-samples-per-period grid of w1: 1 - cos(pi/64) < 0.13%)."""
+    A, x0, t0 = COMMON["amplitude"], COMMON["offset"], COMMON["t_start"]
+    n, w0, w1 = 6, 2.0, 40.0
+    t, x, v = run_profile(slave, profile="multisine", n_sines=n, w0=w0, w1=w1)
+    i = np.arange(1, n + 1)
+    w = w0 * (w1 / w0) ** ((i - 1) / (n - 1))
+    phase = -np.pi * i * (i - 1) / n
+    tau = t - t0
+    on = tau >= 0
+    shape = np.sin(np.outer(tau[on], w) + phase).sum(axis=1)
+    dshape = (w * np.cos(np.outer(tau[on], w) + phase)).sum(axis=1)
+    gain = np.dot(x[on] - x0, shape) / np.dot(shape, shape)  # least-squares amplitude per sine
+    np.testing.assert_allclose(x[on], x0 + gain * shape, rtol=0, atol=TOL)
+    np.testing.assert_allclose(v[on], gain * dshape, rtol=0, atol=1e-11)
+    assert np.all(x[~on] == x0)
+    fine = np.linspace(0, 2 * np.pi / w0, 200001)
+    peak = gain * np.abs(np.sin(np.outer(fine, w) + phase).sum(axis=1)).max()
+    assert abs(peak - A) <= 1.3e-3 * A
+
+
+def test_impedance_law(slave):
+    """f_h = K (x_d - x_m) + B (xdot_d - xdot_m) + m (xddot_d - xddot_m) for arbitrary inputs,
+    xddot_m from the given input derivative, or else the backward difference of xdot_m."""
+    K, B, m, A, w = 800.0, 30.0, 0.7, 0.01, 5.0
+    rng = np.random.default_rng(7)
+    xm, vm, am = rng.normal(size=(3, 40)) * [[0.01], [0.05], [0.5]]
+    for with_derivative in (True, False):
+        human = slave("Human").initialize(profile="sine", frequency=w, amplitude=A, K_h=K, B_h=B, m_h=m)
+        for k in range(40):
+            human.set(x_m=xm[k], xdot_m=vm[k])
+            if with_derivative:
+                human.derivatives(xdot_m=am[k])
+                accel = am[k]
+            else:
+                accel = (vm[k] - vm[k - 1]) / H if k > 0 else 0.0
+            t = human.time
+            expected = (K * (A * np.sin(w * t) - xm[k]) + B * (A * w * np.cos(w * t) - vm[k])
+                        + m * (-A * w * w * np.sin(w * t) - accel))
+            # rounding: terms up to ~40 N summed, relative 1e-15 of them
+            assert human.get("f_h") == pytest.approx(expected, rel=0, abs=1e-12)
+            human.step(H)
+
+
+def read_table(path):
+    """(t, x) of a trajectory CSV: '#' comments and blank lines skipped, one header line."""
+    lines = [line for line in open(path).read().splitlines()
+             if line.strip() and not line.lstrip().startswith("#")]
+    if lines[0].lstrip()[0].isalpha():
+        lines = lines[1:]
+    return np.loadtxt(lines, delimiter=",", unpack=True)
+
+
+def check_csv_run(t, x, v, table_t, table_x, t_start, offset):
+    tau = t - t_start
+    np.testing.assert_allclose(x, offset + np.interp(tau, table_t, table_x), rtol=0, atol=TOL)
+    segment = np.clip(np.searchsorted(table_t, tau, side="right") - 1, 0, len(table_t) - 2)
+    slope = np.diff(table_x)[segment] / np.diff(table_t)[segment]
+    inside = (tau >= table_t[0]) & (tau < table_t[-1])
+    np.testing.assert_allclose(v, np.where(inside, slope, 0.0), rtol=0, atol=1e-11)
+
+
+def test_csv_from_resources(slave):
+    table_t, table_x = read_table(COMPONENTS_DIR / "Human" / "resources" / "example_trajectory.csv")
+    t, x, v = run_profile(slave, steps=3600, profile="csv", csv_file="example_trajectory.csv")
+    check_csv_run(t, x, v, table_t, table_x, COMMON["t_start"], COMMON["offset"])
+
+
+def test_csv_from_path(slave, tmp_path):
+    path = tmp_path / "motion.csv"
+    path.write_text("time, position\n0, 0\n0.25, 0.004\n\n0.6, -0.002\n# note\n1.0, 0.001\n")
+    t, x, v = run_profile(slave, steps=1500, profile="csv", csv_file=str(path))
+    check_csv_run(t, x, v, *read_table(path), COMMON["t_start"], COMMON["offset"])
+
+
+BAD = [
+    (dict(K_h=-1.0), "K_h"),
+    (dict(B_h=-0.5), "B_h"),
+    (dict(m_h=-0.1), "m_h"),
+    (dict(profile="zigzag"), "profile"),
+    (dict(profile="ramp", duration=0.0), "duration"),
+    (dict(profile="chirp_log", w0=0.0), "w0"),
+    (dict(profile="multisine", n_sines=0), "n_sines"),
+    (dict(profile="csv"), "csv_file"),
+    (dict(profile="csv", csv_file="no_such_file.csv"), "csv_file"),
+]
+BAD_CSV = [
+    ("t,x_d\n0,0\n0.1,abc\n", "line 3 is malformed"),
+    ("0,0\n0.1,0.2,0.3\n", "line 2 is malformed"),
+    ("0,0\n0.2,1\n0.2,2\n", "times must increase"),
+    ("0,0\n0.2,1\n0.1,2\n", "times must increase"),
+    ("t,x_d\n", "no data rows"),
+    ("0,nan\n", "line 1 is malformed"),
+]
+
+
+@pytest.mark.parametrize("parameters, name", BAD)
+def test_bad_parameter(slave, parameters, name):
+    human = slave("Human")
+    with pytest.raises(FMICallException):
+        human.initialize(**parameters)
+    assert any(f"parameter {name}" in message for message in human.messages), human.messages
+
+
+@pytest.mark.parametrize("text, detail", BAD_CSV)
+def test_bad_csv(slave, tmp_path, text, detail):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    human = slave("Human")
+    with pytest.raises(FMICallException):
+        human.initialize(profile="csv", csv_file=str(path))
+    assert any("parameter csv_file" in m and detail in m for m in human.messages), human.messages
