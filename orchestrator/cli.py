@@ -44,3 +44,8 @@ def build(names, force):
     for result in build_all(list(names) or None, force=force):
         state = "built" if result.rebuilt else "up to date"
         click.echo(f"{result.name:18s} {state:10s} {result.fmu}")
+
+
+from .study.cli import study as _study  # noqa: E402  (registration of `telecosim study`)
+
+main.add_command(_study)

@@ -1,0 +1,352 @@
+"""Study configs: what to vary, what to compute at every point, and a hash of both.
+
+A study config is a TOML file (read with :func:`orchestrator.config.load_document`)::
+
+    [study]
+    name = "fig7_fig8"
+    base = "../msd.toml"        # the system config every point starts from (relative to this file)
+    seed = 1                    # random samples and per-point seeds derive from it
+
+    [[parameter]]               # one axis of the study
+    name = "b"                  # column name in the store (a Python identifier)
+    path = "components.environment.b"   # or paths = [...]: every path gets the value
+    linspace = [100.0, 2000.0, 45]       # or logspace = [start, stop, n] (values, not exponents),
+    unit = "N s/m"                       # values = [...], random = {low, high, n, log},
+                                         # choices = {name = {dotted.path = value, ...}}
+    [sampling]
+    combine = "grid"            # "grid": Cartesian product; "zip": axes paired element-wise
+
+    [task]
+    kind = "optimize"           # optimize | evaluate_cost | cosim | python (see tasks.py)
+
+    [execution]                 # batch_size, workers, threads_per_worker (do not change results)
+    [output]                    # dir
+    [[plot]]                    # heat maps and line plots (see plots.py)
+
+Only ``study``, ``parameter``, ``sampling``, ``task`` and the base system config define the
+results; :attr:`Study.digest` hashes exactly those, so a store refuses to be resumed by a
+study whose results would differ, while execution, output and plot settings may change freely.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import keyword
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..config import ConfigError, Document, load_document
+
+#: Sections of a study config that decide the results (hashed into :attr:`Study.digest`).
+DEFINING_SECTIONS = ("study", "parameter", "sampling", "task")
+
+AXIS_KINDS = ("linspace", "logspace", "values", "random", "choices")
+
+
+@dataclass
+class Parameter:
+    """One axis of a study.
+
+    Attributes
+    ----------
+    name : str
+        Column name in the store and in plot expressions.
+    paths : list of str
+        Dotted config paths that receive ``factor * value`` (empty for ``choices``).
+    values : list
+        The axis values (numbers, or the choice names for ``choices``).
+    choices : dict
+        For a ``choices`` axis: choice name -> {dotted path: value}.
+    factor : float
+        Multiplier applied to the value before it is written to each path.
+    unit, label : str
+        For plots and docs (SI units, as in the configs).
+    display_scale, display_unit : float, str
+        Plots show ``value * display_scale`` in ``display_unit`` (e.g. N/m as kN/m).
+    log : bool
+        The axis is logarithmic (``logspace`` or log-uniform ``random``): plots use a log scale.
+    """
+
+    name: str
+    paths: list
+    values: list
+    choices: dict = field(default_factory=dict)
+    factor: float = 1.0
+    unit: str = ""
+    label: str = ""
+    display_scale: float = 1.0
+    display_unit: str = ""
+    log: bool = False
+
+    def overrides(self, value) -> dict:
+        """The dotted-path assignments that put ``value`` of this axis into a config."""
+        if self.choices:
+            return dict(self.choices[value])
+        scaled = value * self.factor if self.factor != 1.0 else value
+        return {path: scaled for path in self.paths}
+
+
+@dataclass
+class Study:
+    """A parsed, validated study config.
+
+    Attributes
+    ----------
+    name : str
+    path : Path
+        The study file.
+    base_path : Path
+        The base system config.
+    base : dict
+        The base system config's data (every point starts from a copy).
+    seed : int
+    parameters : list of Parameter
+    combine : str
+        ``"grid"`` or ``"zip"``.
+    task : dict
+        The ``[task]`` table (``kind`` and the kind's options).
+    execution, output : dict
+        The ``[execution]`` and ``[output]`` tables.
+    plots : list of dict
+        The ``[[plot]]`` tables.
+    document : Document
+        The study file, for located error messages.
+    """
+
+    name: str
+    path: Path
+    base_path: Path
+    base: dict
+    seed: int
+    parameters: list
+    combine: str
+    task: dict
+    execution: dict
+    output: dict
+    plots: list
+    document: Document
+
+    @property
+    def defining(self) -> dict:
+        """Everything that decides the results, as plain JSON-able data."""
+        data = {key: self.document.data.get(key) for key in DEFINING_SECTIONS}
+        data["study"] = {k: v for k, v in (data["study"] or {}).items() if k != "base"}
+        data["base"] = self.base
+        return data
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of :attr:`defining` in canonical JSON (sorted keys)."""
+        return hashlib.sha256(canonical_json(self.defining).encode()).hexdigest()
+
+    def points(self) -> list:
+        """All points, in a fixed order: a list of {parameter name: value}.
+
+        ``grid`` takes the Cartesian product with the last parameter varying fastest; ``zip``
+        pairs the i-th values of every axis (all axes must have the same length).
+        """
+        axes = [p.values for p in self.parameters]
+        names = [p.name for p in self.parameters]
+        if self.combine == "zip":
+            return [dict(zip(names, combo)) for combo in zip(*axes)]
+        grids = np.meshgrid(*[np.arange(len(a)) for a in axes], indexing="ij")
+        indices = np.stack([g.ravel() for g in grids], axis=1)
+        return [{n: axes[j][i] for j, (n, i) in enumerate(zip(names, row))} for row in indices]
+
+    def overrides(self, point: dict) -> dict:
+        """The dotted-path assignments of one point (later parameters win on a shared path)."""
+        result = {}
+        for parameter in self.parameters:
+            result.update(parameter.overrides(point[parameter.name]))
+        return result
+
+    def parameter(self, name: str) -> Parameter:
+        """The parameter called ``name`` (KeyError if none)."""
+        for parameter in self.parameters:
+            if parameter.name == name:
+                return parameter
+        raise KeyError(name)
+
+
+def canonical_json(data) -> str:
+    """JSON with sorted keys and no whitespace variation (for hashing)."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=_json_default)
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
+
+
+def apply_point(base: dict, assignments: dict) -> dict:
+    """A deep copy of ``base`` with the dotted-path ``assignments`` applied.
+
+    Values are assigned as Python objects (numbers stay numbers, no TOML re-parsing), which is
+    why this is not :func:`orchestrator.config.apply_overrides` (that one parses text).
+    """
+    import copy
+
+    data = copy.deepcopy(base)
+    for key, value in assignments.items():
+        parts = key.split(".")
+        node = data
+        for part in parts[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"cannot set {key}: {part!r} is a value, not a table.", key=key)
+            node = child
+        node[parts[-1]] = value.item() if isinstance(value, np.generic) else value
+    return data
+
+
+def load_study(path, overrides=()) -> Study:
+    """Read and validate a study config.
+
+    Parameters
+    ----------
+    path : str or Path
+        The study TOML file.
+    overrides : iterable of str
+        ``DOTTED.PATH=VALUE`` overrides of the study file itself (e.g. ``task.kind=python``).
+
+    Raises
+    ------
+    ConfigError
+        On any mistake in the study file or its base config, naming file, line and key.
+    """
+    doc = load_document(path, overrides)
+    study_table = _table(doc, "study")
+    name = study_table.get("name", Path(path).stem)
+    base_key = "study.base"
+    base_value = doc.get(base_key)
+    if not isinstance(base_value, str) or not base_value:
+        raise doc.error("is required: the system config every point starts from.", base_key,
+                        'add `base = "../msd.toml"` (a path relative to the study file).')
+    base_path = (doc.path.parent / base_value).resolve()
+    if not base_path.is_file():
+        raise doc.error(f"base config {base_value!r} not found (looked at {base_path}).",
+                        base_key, "give a path relative to the study file.")
+    base_overrides = study_table.get("base_set", [])
+    if not isinstance(base_overrides, list):
+        raise doc.error("must be a list of DOTTED.PATH=VALUE strings.", "study.base_set")
+    base = load_document(base_path, base_overrides).data
+    seed = doc.number("study.seed", 0, minimum=0, integer=True)
+
+    raw = doc.get("parameter")
+    if not isinstance(raw, list) or not raw:
+        raise doc.error("a study needs at least one [[parameter]] table.", "parameter",
+                        'add [[parameter]] with name, path and linspace/logspace/values/random.')
+    rng = np.random.default_rng(seed)
+    parameters = [_parameter(doc, item, i, rng) for i, item in enumerate(raw)]
+    names = [p.name for p in parameters]
+    if len(set(names)) != len(names):
+        raise doc.error(f"parameter names must be unique, got {names}.", "parameter")
+
+    combine = doc.get("sampling.combine", "grid")
+    if combine not in ("grid", "zip"):
+        raise doc.error(f"must be 'grid' or 'zip', got {combine!r}.", "sampling.combine")
+    if combine == "zip" and len({len(p.values) for p in parameters}) > 1:
+        lengths = {p.name: len(p.values) for p in parameters}
+        raise doc.error(f"zip needs axes of equal length, got {lengths}.", "sampling.combine",
+                        "give every parameter the same number of values, or use combine = 'grid'.")
+
+    task = _table(doc, "task")
+    if "kind" not in task:
+        raise doc.error("is required.", "task.kind",
+                        'add `kind = "optimize"` (or evaluate_cost, cosim, python).')
+    plots = doc.get("plot", [])
+    if not isinstance(plots, list):
+        raise doc.error("must be an array of tables ([[plot]]).", "plot")
+    return Study(name=name, path=doc.path, base_path=base_path, base=base, seed=seed,
+                 parameters=parameters, combine=combine, task=task,
+                 execution=_table(doc, "execution"), output=_table(doc, "output"),
+                 plots=plots, document=doc)
+
+
+def _table(doc: Document, key: str) -> dict:
+    value = doc.get(key, {})
+    if not isinstance(value, dict):
+        raise doc.error("must be a table.", key, f"write it as [{key}].")
+    return value
+
+
+def _parameter(doc: Document, item, index: int, rng) -> Parameter:
+    if not isinstance(item, dict):
+        raise doc.error("must be a table.", "parameter")
+    name = item.get("name")
+    if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
+        raise doc.error(f"parameter {index + 1}: name must be a Python identifier, got {name!r}.",
+                        "parameter", 'use e.g. name = "k" (it names a column of the store).')
+    kinds = [k for k in AXIS_KINDS if k in item]
+    if len(kinds) != 1:
+        raise doc.error(f"parameter {name!r}: give exactly one of {', '.join(AXIS_KINDS)}, "
+                        f"got {kinds or 'none'}.", "parameter")
+    kind = kinds[0]
+    paths = item.get("paths", [item["path"]] if "path" in item else [])
+    if kind != "choices" and (not paths or not all(isinstance(p, str) and p for p in paths)):
+        raise doc.error(f"parameter {name!r}: needs `path` (or `paths`), the dotted config key(s) "
+                        "it sets.", "parameter", 'add path = "components.environment.k".')
+    spec = item[kind]
+    choices = {}
+    log = False
+    if kind in ("linspace", "logspace"):
+        if (not isinstance(spec, list) or len(spec) != 3
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec)
+                or spec[2] != int(spec[2]) or spec[2] < 1):
+            raise doc.error(f"parameter {name!r}: {kind} must be [start, stop, n] with n a "
+                            f"positive integer, got {spec!r}.", "parameter")
+        start, stop, n = float(spec[0]), float(spec[1]), int(spec[2])
+        if kind == "logspace":
+            if start <= 0 or stop <= 0:
+                raise doc.error(f"parameter {name!r}: logspace needs start, stop > 0.", "parameter")
+            values = np.logspace(np.log10(start), np.log10(stop), n)
+            log = True
+        else:
+            values = np.linspace(start, stop, n)
+        values = [float(v) for v in values]
+    elif kind == "values":
+        if not isinstance(spec, list) or not spec:
+            raise doc.error(f"parameter {name!r}: values must be a non-empty list.", "parameter")
+        values = list(spec)
+    elif kind == "random":
+        values, log = _random_axis(doc, name, spec, rng)
+    else:
+        if not isinstance(spec, dict) or not spec or not all(isinstance(v, dict) for v in spec.values()):
+            raise doc.error(f"parameter {name!r}: choices must be a table of named tables of "
+                            "dotted-path assignments.", "parameter",
+                            f'write [parameter.choices.wave] with "components.scattering_l.mode" = "wave".')
+        choices = {str(k): dict(v) for k, v in spec.items()}
+        values = list(choices)
+    factor = item.get("factor", 1.0)
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)):
+        raise doc.error(f"parameter {name!r}: factor must be a number.", "parameter")
+    return Parameter(name=name, paths=list(paths), values=values, choices=choices,
+                     factor=float(factor), unit=str(item.get("unit", "")),
+                     label=str(item.get("label", name)),
+                     display_scale=float(item.get("display_scale", 1.0)),
+                     display_unit=str(item.get("display_unit", item.get("unit", ""))),
+                     log=bool(item.get("log", log)))
+
+
+def _random_axis(doc, name, spec, rng):
+    if not isinstance(spec, dict) or not {"low", "high", "n"} <= set(spec):
+        raise doc.error(f"parameter {name!r}: random must be {{low, high, n[, log]}}.", "parameter",
+                        "write random = {low = 1.0, high = 2.0, n = 10} (log = true for "
+                        "log-uniform); the draw uses [study] seed.")
+    low, high, n, log = float(spec["low"]), float(spec["high"]), int(spec["n"]), bool(spec.get("log", False))
+    if not low < high or n < 1 or (log and low <= 0):
+        raise doc.error(f"parameter {name!r}: random needs low < high, n >= 1 (and low > 0 when "
+                        "log = true).", "parameter")
+    draw = rng.uniform(np.log(low), np.log(high), n) if log else rng.uniform(low, high, n)
+    return [float(v) for v in (np.exp(draw) if log else draw)], log
+
+
+def point_seed(study_seed: int, point_id: int) -> int:
+    """A 32-bit seed for one point, independent of batching and execution order."""
+    return int(np.random.SeedSequence([study_seed, point_id]).generate_state(1)[0])

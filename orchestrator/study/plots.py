@@ -1,0 +1,216 @@
+"""Plots of a study's results: heat maps over two parameters, lines over one.
+
+``[[plot]]`` tables of a study config::
+
+    [[plot]]
+    kind = "heatmap"                  # or "line"
+    file = "fig7_D_nonneg.png"        # in the output directory
+    x = "b"                           # parameter names
+    y = "k"
+    value = "J_diagonal_nonneg - J_symmetric_nonneg"   # expression over store columns
+    where = "design == 'wave'"        # optional row filter (pandas query), e.g. to fix other axes
+    title = "..."
+    label = "D"                       # colour-bar label
+    unit = "(N s/m)^2 rad/s"
+    norm = "diverging"                # linear (default) | diverging (centred on 0) | log
+
+    [[plot]]
+    kind = "line"
+    file = "eye_J_vs_T.png"
+    x = "T"
+    y = ["J_diagonal_signed", "J_symmetric_signed"]     # expressions, one line each
+    labels = ["diagonal B", "symmetric B"]
+    group = "design"                  # optional: one line per value of this column (and y)
+    label = "J*"; unit = "..."; logy = true
+
+Expressions are evaluated by :meth:`pandas.DataFrame.eval` on the successful rows; a point
+that failed or is missing leaves a grey cell (heat map) or a gap (line).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class HeatMap:
+    """The data of one heat map: ``z[i, j]`` at ``y[i]``, ``x[j]`` (NaN where no result)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+
+
+def make_plots(study, frame, out) -> list:
+    """Draw every ``[[plot]]`` of ``study`` from the store's ``frame`` into ``out``.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    ConfigError
+        When a plot names an unknown parameter or its expression cannot be evaluated.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    written = []
+    for index, spec in enumerate(study.plots):
+        kind = spec.get("kind", "heatmap")
+        draw = {"heatmap": _draw_heatmap, "line": _draw_line}.get(kind)
+        if draw is None:
+            raise study.document.error(f"plot {index + 1}: kind must be heatmap or line, got "
+                                       f"{kind!r}.", "plot")
+        path = Path(out) / spec.get("file", f"plot{index + 1}.png")
+        draw(study, frame, spec, path)
+        written.append(path)
+    return written
+
+
+def heatmap_data(study, frame, spec) -> HeatMap:
+    """The full grid of one heat-map spec (every value of the x and y parameters)."""
+    xp, yp = _parameter(study, spec, "x"), _parameter(study, spec, "y")
+    rows = _rows(study, frame, spec)
+    values = _evaluate(study, rows, spec["value"])
+    z = np.full((len(yp.values), len(xp.values)), np.nan)
+    xi = {v: j for j, v in enumerate(xp.values)}
+    yi = {v: i for i, v in enumerate(yp.values)}
+    if rows.duplicated([xp.name, yp.name]).any():
+        others = [p.name for p in study.parameters if p.name not in (xp.name, yp.name)]
+        raise study.document.error(f"plot {spec.get('file', '')!r}: several points per cell; fix "
+                                   f"the other parameters ({', '.join(others)}) with `where`.",
+                                   "plot", f"add e.g. where = \"{others[0]} == ...\".")
+    for xv, yv, value in zip(rows[xp.name], rows[yp.name], values.to_numpy()):
+        z[yi[yv], xi[xv]] = value
+    return HeatMap(x=np.asarray(xp.values), y=np.asarray(yp.values), z=z)
+
+
+def _draw_heatmap(study, frame, spec, path):
+    import matplotlib.pyplot as plt
+    from matplotlib import colors
+
+    xp, yp = _parameter(study, spec, "x"), _parameter(study, spec, "y")
+    data = heatmap_data(study, frame, spec)
+    fig, ax = plt.subplots(figsize=(6.4, 5.0), constrained_layout=True)
+    finite = data.z[np.isfinite(data.z)]
+    norm_kind = spec.get("norm", "linear")
+    cmap = plt.get_cmap("RdBu_r" if norm_kind == "diverging" else "viridis").copy()
+    cmap.set_bad("0.8")
+    norm = None
+    if finite.size and norm_kind == "diverging":
+        span = max(abs(finite.min()), abs(finite.max())) or 1.0
+        norm = colors.TwoSlopeNorm(vcenter=0.0, vmin=min(finite.min(), -span * 1e-3),
+                                   vmax=max(finite.max(), span * 1e-3))
+    elif finite.size and norm_kind == "log" and finite.min() > 0:
+        norm = colors.LogNorm(vmin=finite.min(), vmax=finite.max())
+    mesh = ax.pcolormesh(_edges(xp, data.x), _edges(yp, data.y), np.ma.masked_invalid(data.z),
+                         cmap=cmap, norm=norm, shading="flat")
+    _axis(ax.set_xlabel, ax.set_xscale, ax.set_xticks, xp)
+    _axis(ax.set_ylabel, ax.set_yscale, ax.set_yticks, yp)
+    bar = fig.colorbar(mesh, ax=ax)
+    bar.set_label(_label(spec.get("label", spec["value"]), spec.get("unit", "")))
+    missing = int(np.isnan(data.z).sum())
+    title = spec.get("title", spec["value"])
+    if missing:
+        title += f"\n({missing} of {data.z.size} points without a result: grey)"
+    ax.set_title(title, fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _draw_line(study, frame, spec, path):
+    import matplotlib.pyplot as plt
+
+    xp = _parameter(study, spec, "x")
+    expressions = spec["y"] if isinstance(spec.get("y"), list) else [spec.get("y")]
+    labels = spec.get("labels", expressions)
+    rows = _rows(study, frame, spec)
+    groups = [(None, rows)] if "group" not in spec else list(rows.groupby(spec["group"]))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    for group, part in groups:
+        part = part.sort_values(xp.name)
+        for expression, label in zip(expressions, labels):
+            values = _evaluate(study, part, expression)
+            name = label if group is None else f"{label}, {spec['group']} = {group}"
+            ax.plot(np.asarray(part[xp.name], float) * xp.display_scale, values.to_numpy(),
+                    marker=".", label=name)
+    _axis(ax.set_xlabel, ax.set_xscale, None, xp)
+    if spec.get("logy"):
+        ax.set_yscale("log")
+    ax.set_ylabel(_label(spec.get("label", ", ".join(expressions)), spec.get("unit", "")))
+    ax.set_title(spec.get("title", ""), fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _parameter(study, spec, axis):
+    name = spec.get(axis)
+    try:
+        return study.parameter(name)
+    except KeyError:
+        names = [p.name for p in study.parameters]
+        raise study.document.error(f"plot {spec.get('file', '')!r}: {axis} = {name!r} is not a "
+                                   f"parameter of the study ({', '.join(names)}).", "plot") from None
+
+
+def _rows(study, frame, spec):
+    rows = frame[frame["status"] == "ok"] if "status" in frame else frame
+    if spec.get("where"):
+        try:
+            rows = rows.query(spec["where"])
+        except Exception as exc:
+            raise study.document.error(f"plot {spec.get('file', '')!r}: cannot apply where = "
+                                       f"{spec['where']!r}: {exc}.", "plot") from None
+    return rows
+
+
+def _evaluate(study, rows, expression):
+    """``expression`` per row (a float Series with the rows' index)."""
+    import pandas as pd
+
+    if rows.empty:
+        return pd.Series([], dtype=float)
+    try:
+        values = rows.eval(expression)
+    except Exception as exc:
+        columns = ", ".join(c for c in rows.columns)
+        raise study.document.error(f"cannot evaluate plot expression {expression!r}: {exc} "
+                                   f"(store columns: {columns}).", "plot") from None
+    return pd.Series(np.asarray(values, dtype=float), index=rows.index)
+
+
+def _edges(parameter, centres):
+    """Cell edges around the axis values (geometric midpoints on a log axis)."""
+    if not np.issubdtype(np.asarray(centres).dtype, np.number):
+        return np.arange(len(centres) + 1) - 0.5
+    c = np.asarray(centres, float) * parameter.display_scale
+    if len(c) == 1:
+        return np.array([c[0] * 0.9, c[0] * 1.1]) if parameter.log else np.array([c[0] - 0.5, c[0] + 0.5])
+    if parameter.log:
+        lc = np.log(c)
+        mid = (lc[1:] + lc[:-1]) / 2
+        return np.exp(np.concatenate([[2 * lc[0] - mid[0]], mid, [2 * lc[-1] - mid[-1]]]))
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
+def _axis(set_label, set_scale, set_ticks, parameter):
+    set_label(_label(parameter.label, parameter.display_unit))
+    if parameter.log:
+        set_scale("log")
+    if set_ticks is not None and not np.issubdtype(np.asarray(parameter.values).dtype, np.number):
+        set_ticks(range(len(parameter.values)), [str(v) for v in parameter.values])
+
+
+def _label(text, unit):
+    return f"{text} [{unit}]" if unit else text
