@@ -1,0 +1,99 @@
+"""HSI FMU (m_d xddot_m = f_h - f_m - b_d xdot_m) against scipy's discretisations and lsim."""
+
+import numpy as np
+import pytest
+import scipy.signal
+from fmpy import simulate_fmu
+from fmpy.fmi1 import FMICallException
+
+# (m_d, b_d, h): the default device, no friction (b_d = 0), and steps whose decay b_d h / m_d
+# is 5, 1.2 and 0.75, which exercise both branches of the phi-function evaluation.
+CASES = [(0.5, 2.0, 1e-3), (0.5, 0.0, 1e-3), (0.01, 50.0, 1e-3), (0.5, 2.0, 0.3), (0.2, 0.3, 0.5)]
+X0, V0 = 0.002, -0.01
+N = 400
+
+
+def state_space(m, b):
+    """(A, B, C, D) of the device: state (x_m, xdot_m), inputs (f_h, f_m), output the state."""
+    return (np.array([[0.0, 1.0], [0.0, -b / m]]), np.array([[0.0, 0.0], [1 / m, -1 / m]]),
+            np.eye(2), np.zeros((2, 2)))
+
+
+def forces(seed):
+    """Random force samples (N+1, 2) for (f_h, f_m), a few newtons."""
+    return np.random.default_rng(seed).normal(scale=3.0, size=(N + 1, 2))
+
+
+def run_hsi(slave, m, b, h, u, slopes=None):
+    """States (x_m, xdot_m) at the N+1 communication points; input derivatives if slopes given."""
+    hsi = slave("HSI").initialize(m_d=m, b_d=b, x0=X0, v0=V0)
+    states = []
+    for k in range(N + 1):
+        hsi.set(f_h=u[k, 0], f_m=u[k, 1])
+        states.append(hsi.get("x_m", "xdot_m"))
+        assert hsi.get("f_sensor") == u[k, 0]
+        if k < N:
+            if slopes is not None:
+                hsi.derivatives(f_h=slopes[k, 0], f_m=slopes[k, 1])
+            hsi.step(h)
+    return np.array(states)
+
+
+def assert_matches(states, reference):
+    # both sides are exact solutions of the same linear ODE; what differs is rounding in
+    # expm (scipy) and the phi functions (FMU), ~1e-16 relative per step, accumulating over
+    # 400 steps: 1e-12 of the largest state is a tight bound that any scheme error would break.
+    error = np.abs(states - reference).max(axis=0) / np.abs(reference).max(axis=0)
+    assert np.all(error < 1e-12), error
+
+
+@pytest.mark.parametrize("m, b, h", CASES)
+def test_held_inputs_match_zoh(slave, m, b, h):
+    u = forces(1)
+    Ad, Bd, *_ = scipy.signal.cont2discrete(state_space(m, b), h, method="zoh")
+    reference = [np.array([X0, V0])]
+    for k in range(N):
+        reference.append(Ad @ reference[-1] + Bd @ u[k])
+    assert_matches(run_hsi(slave, m, b, h, u), np.array(reference))
+
+
+@pytest.mark.parametrize("m, b, h", CASES)
+def test_input_derivatives_match_foh(slave, m, b, h):
+    """With the slopes of a piecewise-linear input given, the states are exact for it: scipy's
+    FOH discretisation and lsim (linear interpolation between samples) of the same input."""
+    u = forces(2)
+    slopes = np.diff(u, axis=0) / h
+    states = run_hsi(slave, m, b, h, u, slopes)
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete(state_space(m, b), h, method="foh")
+    # scipy's FOH state is shifted by the input: xi_0 = x_0 - Cd^-1 Dd u_0 (Cd = I)
+    _, y_foh, _ = scipy.signal.dlsim((Ad, Bd, Cd, Dd, h), u, x0=np.array([X0, V0]) - Dd @ u[0])
+    assert_matches(states, y_foh)
+    t = h * np.arange(N + 1)
+    _, y_lsim, _ = scipy.signal.lsim(state_space(m, b), u, t, X0=[X0, V0], interp=True)
+    assert_matches(states, y_lsim)
+
+
+def test_simulate_fmu_against_lsim(fmu):
+    """A smooth force through fmpy.simulate_fmu (inputs held over each step) equals lsim of
+    the same sampled input held (interp=False)."""
+    m, b, h = 0.5, 2.0, 1e-3
+    t = h * np.arange(2001)
+    f_h = 2.0 * np.sin(3.0 * t) + 0.5 * np.sin(17.0 * t)
+    signals = np.array(list(zip(t, f_h)), dtype=[("time", float), ("f_h", float)])
+    result = simulate_fmu(fmu("HSI"), start_time=0.0, stop_time=t[-1], step_size=h,
+                          output_interval=h, input=signals, output=["x_m", "xdot_m"],
+                          start_values=dict(m_d=m, b_d=b))
+    A, B, C, D = state_space(m, b)
+    _, y, _ = scipy.signal.lsim((A, B[:, :1], C, D[:, :1]), f_h, t, interp=False)
+    assert np.allclose(result["time"], t, rtol=0, atol=1e-9)
+    states = np.column_stack([result["x_m"], result["xdot_m"]])
+    assert_matches(states, y)
+
+
+@pytest.mark.parametrize("parameters, name", [(dict(m_d=0.0), "m_d"), (dict(m_d=-1.0), "m_d"),
+                                              (dict(b_d=-0.1), "b_d")])
+def test_bad_parameter(slave, parameters, name):
+    hsi = slave("HSI")
+    with pytest.raises(FMICallException):
+        hsi.initialize(**parameters)
+    assert any(f"parameter {name}" in message for message in hsi.messages), hsi.messages
