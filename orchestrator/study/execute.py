@@ -236,9 +236,10 @@ def _connect(study, scheduler, workers, threads_per_worker, processes, log):
     n = workers or study.execution.get("workers") or os.cpu_count() or 1
     threads = threads_per_worker or study.execution.get("threads_per_worker") or 1
     cluster = LocalCluster(n_workers=int(n), threads_per_worker=int(threads), processes=processes,
-                           dashboard_address=_dashboard(), host="127.0.0.1")
+                           dashboard_address=_dashboard(),
+                           **({"host": "127.0.0.1"} if processes else {}))
     client = Client(cluster)
-    log(f"local cluster: {n} worker {'processes' if processes else 'threads'}"
+    log(f"local cluster: {n} workers as {'processes' if processes else 'threads'}"
         + (f", dashboard {client.dashboard_link}" if _dashboard() else ""))
     return client, cluster
 

@@ -100,8 +100,7 @@ def _draw_heatmap(study, frame, spec, path):
     fig, ax = plt.subplots(figsize=(6.4, 5.0), constrained_layout=True)
     finite = data.z[np.isfinite(data.z)]
     norm_kind = spec.get("norm", "linear")
-    cmap = plt.get_cmap("RdBu_r" if norm_kind == "diverging" else "viridis").copy()
-    cmap.set_bad("0.8")
+    cmap = plt.get_cmap("RdBu_r" if norm_kind == "diverging" else "viridis").with_extremes(bad="0.8")
     norm = None
     if finite.size and norm_kind == "diverging":
         span = max(abs(finite.min()), abs(finite.max())) or 1.0

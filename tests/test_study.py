@@ -1,0 +1,256 @@
+"""Parameter studies: study configs, the store, the Dask runner, failures, resume, plots.
+
+The task functions live in this module so that Dask workers (processes) can import them; the
+expected values are computed by plain loops over ``numpy.linspace``, not by the study code.
+"""
+
+import math
+import os
+import sqlite3
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.config import ConfigError
+from orchestrator.study import load_results, load_study, run_study
+from orchestrator.study.definition import point_seed
+from orchestrator.study.plots import heatmap_data
+
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+MODULE = Path(__file__).stem
+
+
+def wavy(config, point, seed, options):
+    """A cheap deterministic task of (k, b) and the point's seed."""
+    env = config["components"]["environment"]
+    k, b = env["k"], env["b"]
+    if [k, b] in options.get("fail_at", []):
+        raise ValueError(f"refusing k={k}, b={b}")
+    return {"y": math.sin(k) * math.exp(-b / 100.0) + seed * 2.0**-40, "ratio": k / b,
+            "pair": [k, b]}
+
+
+def expected_wavy(k, b, seed):
+    return math.sin(k) * math.exp(-b / 100.0) + seed * 2.0**-40
+
+
+BASE = """
+[simulation]
+stop = 1.0
+[components.environment]
+fmu = "MassSpringDamper"
+m = 1.0
+k = 1.0
+b = 1.0
+"""
+
+
+def write_study(directory, *, n=3, task=None, extra=""):
+    """A k x b study of the ``wavy`` task in ``directory``; returns the study file."""
+    directory = Path(directory)
+    (directory / "base.toml").write_text(BASE)
+    task = task or f'kind = "python"\nfunction = "{MODULE}:wavy"'
+    path = directory / "study.toml"
+    path.write_text(f"""
+[study]
+name = "wavy"
+base = "base.toml"
+seed = 7
+
+[[parameter]]
+name = "k"
+path = "components.environment.k"
+linspace = [2.0, 20.0, {n}]
+unit = "N/m"
+
+[[parameter]]
+name = "b"
+path = "components.environment.b"
+linspace = [100.0, 2000.0, {n}]
+unit = "N s/m"
+
+[task]
+{task}
+
+[[plot]]
+kind = "heatmap"
+file = "y.png"
+x = "b"
+y = "k"
+value = "y"
+label = "y"
+unit = "1"
+{extra}
+""")
+    return path
+
+
+@pytest.fixture(autouse=True)
+def importable_tasks(monkeypatch):
+    """Worker processes import this module: put tests/ and the project on their path."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), str(ROOT)]))
+    monkeypatch.syspath_prepend(str(TESTS))
+
+
+def serial_expectation(n):
+    """{(k, b): y} from a plain loop in the grid order (k slowest), seeds by point index."""
+    expected = {}
+    for i, (k, b) in enumerate((k, b) for k in np.linspace(2.0, 20.0, n)
+                               for b in np.linspace(100.0, 2000.0, n)):
+        expected[(float(k), float(b))] = expected_wavy(float(k), float(b), point_seed(7, i))
+    return expected
+
+
+def test_points_grid_order_and_assignments(tmp_path):
+    study = load_study(write_study(tmp_path, n=3))
+    points = study.points()
+    assert len(points) == 9
+    assert [p["k"] for p in points[:3]] == [2.0, 2.0, 2.0]          # last parameter fastest
+    assert [p["b"] for p in points[:3]] == [100.0, 1050.0, 2000.0]
+    assert study.overrides(points[4]) == {"components.environment.k": 11.0,
+                                          "components.environment.b": 1050.0}
+
+
+def test_local_cluster_matches_serial_loop(tmp_path):
+    """3 x 3 on a LocalCluster of 2 worker processes: bit-identical to a serial loop."""
+    study = load_study(write_study(tmp_path, n=3))
+    run = run_study(study, tmp_path / "out", workers=2, batch_size=2, progress=False)
+    assert run.counts == {"ok": 9}
+    frame = load_results(tmp_path / "out")
+    assert list(frame.point_id) == list(range(9))
+    expected = serial_expectation(3)
+    got = {(k, b): y for k, b, y in zip(frame.k, frame.b, frame.y)}
+    assert got == expected                                           # exact, not approximate
+    assert frame.pair.tolist() == [[k, b] for k, b in expected]      # JSON column decoded
+
+
+def test_failing_point_is_recorded_and_others_complete(tmp_path):
+    task = f'kind = "python"\nfunction = "{MODULE}:wavy"\nfail_at = [[11.0, 1050.0]]'
+    study = load_study(write_study(tmp_path, n=3, task=task))
+    run = run_study(study, tmp_path / "out", workers=1, processes=False, progress=False)
+    assert run.counts == {"ok": 8, "error": 1}
+    frame = load_results(tmp_path / "out")
+    bad = frame[frame.status == "error"]
+    assert bad[["k", "b"]].values.tolist() == [[11.0, 1050.0]]
+    assert bad.error.iloc[0] == "ValueError: refusing k=11.0, b=1050.0"
+    assert "Traceback" in bad.traceback.iloc[0]
+    assert math.isnan(bad.y.iloc[0])
+    good = frame[frame.status == "ok"]
+    expected = serial_expectation(3)
+    assert {(k, b): y for k, b, y in zip(good.k, good.b, good.y)} == {
+        key: value for key, value in expected.items() if key != (11.0, 1050.0)}
+    # the heat map shows the failed cell as missing, every other cell filled
+    data = heatmap_data(study, frame, study.plots[0])
+    assert np.isnan(data.z[1, 1]) and np.isfinite(np.delete(data.z.ravel(), 4)).all()
+
+
+def test_resume_recomputes_nothing_and_retry_failed(tmp_path):
+    task = f'kind = "python"\nfunction = "{MODULE}:wavy"\nfail_at = [[2.0, 100.0]]'
+    study = load_study(write_study(tmp_path, n=2, task=task))
+    first = run_study(study, tmp_path / "out", workers=1, processes=False, progress=False)
+    assert first.computed == 4 and first.counts == {"ok": 3, "error": 1}
+    again = run_study(study, tmp_path / "out", resume=True, processes=False, progress=False)
+    assert again.computed == 0 and again.counts == first.counts
+    retried = run_study(study, tmp_path / "out", resume=True, retry_failed=True,
+                        processes=False, progress=False)
+    assert retried.computed == 1 and retried.counts == first.counts
+
+
+def test_existing_store_needs_resume(tmp_path):
+    study = load_study(write_study(tmp_path, n=2))
+    run_study(study, tmp_path / "out", workers=1, processes=False, progress=False, plots=False)
+    with pytest.raises(ConfigError, match="already exists.*--resume"):
+        run_study(study, tmp_path / "out", workers=1, processes=False, progress=False)
+
+
+def test_resume_refuses_a_changed_study(tmp_path):
+    path = write_study(tmp_path, n=2)
+    run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
+    path.write_text(path.read_text().replace("linspace = [2.0, 20.0, 2]", "linspace = [2.0, 30.0, 2]"))
+    with pytest.raises(ConfigError, match=r"study config changed.*changed: parameter"):
+        run_study(load_study(path), tmp_path / "out", resume=True, processes=False, progress=False)
+    # plots, execution and output settings do not define the results: resuming is allowed
+    path.write_text(path.read_text().replace("linspace = [2.0, 30.0, 2]", "linspace = [2.0, 20.0, 2]")
+                    .replace('label = "y"', 'label = "wavy y"') + "\n[execution]\nbatch_size = 3\n")
+    assert run_study(load_study(path), tmp_path / "out", resume=True, processes=False,
+                     progress=False).computed == 0
+
+
+def test_base_config_change_is_detected(tmp_path):
+    path = write_study(tmp_path, n=2)
+    run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
+    (tmp_path / "base.toml").write_text(BASE.replace("m = 1.0", "m = 2.0"))
+    with pytest.raises(ConfigError, match="changed: base"):
+        run_study(load_study(path), tmp_path / "out", resume=True, processes=False, progress=False)
+
+
+def test_heat_map_file_covers_the_grid(tmp_path):
+    study = load_study(write_study(tmp_path, n=4))
+    run = run_study(study, tmp_path / "out", workers=1, processes=False, progress=False)
+    assert run.plots == [tmp_path / "out" / "y.png"]
+    assert run.plots[0].stat().st_size > 0
+    data = heatmap_data(study, load_results(tmp_path / "out"), study.plots[0])
+    assert data.z.shape == (4, 4) and np.isfinite(data.z).all()
+    expected = serial_expectation(4)
+    assert data.z[3, 0] == expected[(20.0, 100.0)]      # row: k (y axis), column: b (x axis)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[study]\nbase = "nope.toml"\n', "base config 'nope.toml' not found"),
+    ('[study]\nbase = "base.toml"\n[task]\nkind = "python"\n', "at least one \\[\\[parameter\\]\\]"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\nvalues = [1]\n'
+     'logspace = [1, 2, 3]\n[task]\nkind = "python"\n', "exactly one of"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\nlogspace = [0, 2, 3]\n'
+     '[task]\nkind = "python"\n', "logspace needs start, stop > 0"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k-1"\npath = "a.b"\nvalues = [1]\n'
+     '[task]\nkind = "python"\n', "must be a Python identifier"),
+])
+def test_study_config_errors_name_the_problem(tmp_path, text, message):
+    (tmp_path / "base.toml").write_text(BASE)
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(ConfigError, match=message) as info:
+        load_study(tmp_path / "bad.toml")
+    assert "bad.toml" in str(info.value)
+
+
+def test_unknown_task_is_a_config_error(tmp_path):
+    study = load_study(write_study(tmp_path, n=2, task='kind = "python"\nfunction = "nosuch:fn"'))
+    with pytest.raises(ConfigError, match=r"\[task.function\] No module named 'nosuch'"):
+        run_study(study, tmp_path / "out", processes=False, progress=False)
+
+
+def test_random_and_choice_axes_zip(tmp_path):
+    (tmp_path / "base.toml").write_text(BASE)
+    path = tmp_path / "s.toml"
+    path.write_text("""
+[study]
+base = "base.toml"
+seed = 11
+[[parameter]]
+name = "k"
+path = "components.environment.k"
+random = {low = 1.0, high = 100.0, n = 2, log = true}
+[[parameter]]
+name = "design"
+[parameter.choices.soft]
+"components.environment.b" = 1.0
+"components.environment.m" = 0.5
+[parameter.choices.hard]
+"components.environment.b" = 9.0
+[sampling]
+combine = "zip"
+[task]
+kind = "python"
+""")
+    study = load_study(path)
+    rng = np.random.default_rng(11)
+    expected_k = np.exp(rng.uniform(np.log(1.0), np.log(100.0), 2))
+    points = study.points()
+    assert [p["k"] for p in points] == expected_k.tolist()
+    assert [p["design"] for p in points] == ["soft", "hard"]
+    assert study.overrides(points[0]) == {"components.environment.k": expected_k[0],
+                                          "components.environment.b": 1.0,
+                                          "components.environment.m": 0.5}
