@@ -1,0 +1,238 @@
+"""The readable Python reference master: executes a :class:`~orchestrator.plan.Plan` through fmpy.
+
+It follows the contract in :mod:`orchestrator.plan` to the letter (the compiled engine must
+reproduce its numbers bit for bit): at every communication point the plan's operations make
+all signals consistent (algebraic loops solved by Newton's method), the record row is copied,
+then every FMU steps.
+"""
+
+from __future__ import annotations
+
+import sys
+import time as _time
+from ctypes import c_double, c_uint
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .plan import PERTURBATION, STALL_RATIO, FMUError, Get, LoopError, Plan, Set, SolveLoop
+
+
+@dataclass
+class Trace:
+    """What a run produced.
+
+    ``data`` holds the completed rows (``rows x len(plan.record)``); when the run failed,
+    ``error`` is the :class:`~orchestrator.plan.FMUError` or :class:`~orchestrator.plan.LoopError`
+    and ``data`` stops at the last completed point.
+    """
+
+    times: np.ndarray
+    data: np.ndarray
+    wall_time: float
+    error: Exception | None = None
+    stats: dict = field(default_factory=dict)
+
+
+class _Call:
+    """One precompiled Get or Set: ctypes buffers and the raw fmi2 function."""
+
+    def __init__(self, plan: Plan, op):
+        slave = plan.instances[op.instance].slave
+        self.instance = op.instance
+        self.component = slave.component
+        self.function = slave.fmi2GetReal if isinstance(op, Get) else slave.fmi2SetReal
+        self.name = "fmi2GetReal" if isinstance(op, Get) else "fmi2SetReal"
+        self.n = len(op.vrs)
+        self.vrs = (c_uint * self.n)(*op.vrs)
+        self.buffer = (c_double * self.n)()
+        self.slots = op.slots
+        self.is_get = isinstance(op, Get)
+
+    def __call__(self, values: list) -> None:
+        if self.is_get:
+            self.function(self.component, self.vrs, self.n, self.buffer)
+            for k, s in enumerate(self.slots):
+                values[s] = self.buffer[k]
+        else:
+            for k, s in enumerate(self.slots):
+                self.buffer[k] = values[s]
+            self.function(self.component, self.vrs, self.n, self.buffer)
+
+
+class _Loop:
+    """A SolveLoop with its Jacobian factorisation kept across points."""
+
+    def __init__(self, plan: Plan, op: SolveLoop, current):
+        self.op = op
+        self.calls = [_Call(plan, sub) for sub in op.ops]
+        self.current = current  # a one-element list holding the call being made (for errors)
+        self.lu = None
+        self.iterations = 0
+        self.jacobians = 0
+        self.max_iterations_used = 0
+
+    def evaluate(self, values: list, x: list) -> list:
+        for s, xj in zip(self.op.unknowns, x):
+            values[s] = xj
+        for call in self.calls:
+            self.current[0] = call
+            call(values)
+        return [values[c] - xj for c, xj in zip(self.op.computed, x)]
+
+    def jacobian(self, values: list, x: list, r: list) -> None:
+        m = len(x)
+        columns = []
+        for j in range(m):
+            xp = list(x)
+            xp[j] = x[j] + PERTURBATION * (1.0 + abs(x[j]))
+            dj = xp[j] - x[j]
+            rp = self.evaluate(values, xp)
+            columns.append([(rp[i] - r[i]) / dj for i in range(m)])
+        self.lu = lu_factor([[columns[j][i] for j in range(m)] for i in range(m)], self.op.signals)
+        self.jacobians += 1
+
+    def __call__(self, values: list, t: float) -> None:
+        op = self.op
+        x = [values[u] for u in op.unknowns]
+        r = self.evaluate(values, x)
+        nu = norm(r, x)
+        it = 0
+        refresh = self.lu is None
+        while not nu <= op.tolerance:
+            if it == op.max_iterations:
+                raise LoopError(
+                    f"the algebraic loop through {', '.join(op.signals)} did not converge at "
+                    f"t = {t:.6g} s: residual {nu:.3g} > tolerance {op.tolerance:.3g} after "
+                    f"{it} Newton iterations. Check the loop's parameters (an unstable or "
+                    "singular interconnection), or raise simulation.loop_max_iterations / "
+                    "simulation.loop_tolerance.")
+            if refresh:
+                self.jacobian(values, x, r)
+                refresh = False
+            d = lu_solve(self.lu, r)
+            x = [xj - dj for xj, dj in zip(x, d)]
+            r_new = self.evaluate(values, x)
+            nu_new = norm(r_new, x)
+            it += 1
+            if nu_new > STALL_RATIO * nu:
+                refresh = True
+            r, nu = r_new, nu_new
+        self.iterations += it
+        self.max_iterations_used = max(self.max_iterations_used, it)
+
+
+def norm(r: list, x: list) -> float:
+    """The loop residual measure ``max_j |r_j| / (1 + |x_j|)``."""
+    return max((abs(rj) / (1.0 + abs(xj)) for rj, xj in zip(r, x)), default=0.0)
+
+
+def lu_factor(a: list, signals=()) -> tuple:
+    """Doolittle LU with partial pivoting, exactly as specified in :mod:`orchestrator.plan`."""
+    a = [list(row) for row in a]
+    m = len(a)
+    perm = list(range(m))
+    for k in range(m - 1):
+        p = k
+        for i in range(k + 1, m):
+            if abs(a[i][k]) > abs(a[p][k]):
+                p = i
+        if p != k:
+            a[p], a[k] = a[k], a[p]
+            perm[p], perm[k] = perm[k], perm[p]
+        if a[k][k] == 0.0:
+            break
+        for i in range(k + 1, m):
+            a[i][k] = a[i][k] / a[k][k]
+            for c in range(k + 1, m):
+                a[i][c] = a[i][c] - a[i][k] * a[k][c]
+    if any(a[k][k] == 0.0 for k in range(m)):
+        raise LoopError(f"singular loop Jacobian for the algebraic loop through {', '.join(signals)}: "
+                        "the loop's equations do not determine its signals (check the parameters, "
+                        "e.g. a singular scattering matrix).")
+    return a, perm
+
+
+def lu_solve(lu: tuple, r: list) -> list:
+    """Solve ``J d = r`` with the factors of :func:`lu_factor`."""
+    a, perm = lu
+    m = len(a)
+    y = [r[p] for p in perm]
+    for i in range(m):
+        for c in range(i):
+            y[i] = y[i] - a[i][c] * y[c]
+    for i in range(m - 1, -1, -1):
+        for c in range(i + 1, m):
+            y[i] = y[i] - a[i][c] * y[c]
+        y[i] = y[i] / a[i][i]
+    return y
+
+
+def run(plan: Plan, progress: bool | None = None) -> Trace:
+    """Run an instantiated plan (see :meth:`Plan.instantiate`) to the end or the first failure.
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan, its instances instantiated and initialised.
+    progress : bool, optional
+        Show a tqdm progress bar; default: when stderr is a terminal.
+
+    Returns
+    -------
+    Trace
+        Never raises for an FMU or loop failure: it is returned in ``Trace.error``.
+    """
+    from fmpy.fmi1 import FMICallException
+    from tqdm import tqdm
+
+    if progress is None:
+        progress = sys.stderr.isatty()
+    current = [None]
+    ops = []
+    for op in plan.point:
+        ops.append(_Loop(plan, op, current) if isinstance(op, SolveLoop) else _Call(plan, op))
+    steppers = [(i, plan.instances[i].slave) for i in plan.do_step]
+    values = [float(v) for v in plan.initial]
+    record = [int(s) for s in plan.record]
+    n, h, start = plan.n_steps, plan.step, plan.start
+    rows = np.empty((n + 1, len(record)), dtype=np.float64)
+    error, done = None, 0
+    began = _time.perf_counter()
+    bar = tqdm(total=n, disable=not progress, unit="step", mininterval=0.5)
+    k = 0
+    t = start
+    try:
+        for k in range(n + 1):
+            t = start + k * h
+            for op in ops:
+                if isinstance(op, _Call):
+                    current[0] = op
+                    op(values)
+                else:
+                    op(values, t)
+            rows[k] = [values[s] for s in record]
+            done = k + 1
+            if k == n:
+                break
+            for i, slave in steppers:
+                current[0] = i
+                slave.fmi2DoStep(slave.component, t, h, 1)
+            if k % 1000 == 0:
+                bar.update(min(1000, n - bar.n))
+    except FMICallException as exc:
+        where = current[0]
+        index = where if isinstance(where, int) else where.instance
+        function = "fmi2DoStep" if isinstance(where, int) else where.name
+        inst = plan.instances[index]
+        error = FMUError(inst.name, function, list(inst.messages) or [str(exc)], t)
+    except LoopError as exc:
+        error = exc
+    finally:
+        bar.close()
+    wall = _time.perf_counter() - began
+    loops = [op for op in ops if isinstance(op, _Loop)]
+    stats = {"loops": [{"signals": list(op.op.signals), "tears": len(op.op.unknowns),
+                        "newton_iterations": op.iterations, "jacobians": op.jacobians,
+                        "max_iterations_per_point": op.max_iterations_used} for op in loops]}
+    return Trace(plan.times()[:done], rows[:done], wall, error, stats)
