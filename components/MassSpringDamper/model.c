@@ -1,0 +1,27 @@
+/* MassSpringDamper: Z_e(s) = m s + b + k/s (eq. 16 read as an impedance).
+ * State: spring deflection x (dx/dt = v); f = m dv/dt + b v + k x. The proper part is
+ * trapezoidal (Tustin), the mass term uses the input derivative or a backward difference
+ * (components/common/lti_env.h). */
+#include "runtime.h"
+
+int model_setup(Component *c) {
+    LtiEnv *e = &c->m.env;
+    if (!(check_nonneg(c, "m", R(m)) & check_nonneg(c, "b", R(b)) & check_nonneg(c, "k", R(k))))
+        return 1;
+    lti_init(e, 1);
+    e->B[0] = 1.0;
+    e->C[0] = R(k);
+    e->D = R(b);
+    e->mass = R(m);
+    return 0;
+}
+
+void model_outputs(Component *c) {
+    lti_output(&c->m.env, R(xdot_s), DER(xdot_s), HAS_DER(xdot_s), &R(f_e), &R(x_e));
+}
+
+int model_step(Component *c, double t, double h) {
+    (void)t;
+    lti_commit(&c->m.env, R(xdot_s), h);
+    return 0;
+}

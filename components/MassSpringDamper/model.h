@@ -1,0 +1,4 @@
+#include "lti_env.h"
+typedef struct {
+    LtiEnv env;
+} ModelData;

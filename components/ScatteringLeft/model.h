@@ -1,0 +1,4 @@
+#include "scattering.h"
+typedef struct {
+    Scattering M;
+} ModelData;
