@@ -49,3 +49,7 @@ def build(names, force):
 from .study.cli import study as _study  # noqa: E402  (registration of `telecosim study`)
 
 main.add_command(_study)
+
+from .validate import validate as _validate  # noqa: E402  (registration of `telecosim validate`)
+
+main.add_command(_validate)

@@ -199,10 +199,11 @@ def model_description(spec: Spec) -> str:
             lines.append(f'      <Unknown index="{index[output.name]}"{extra}/>')
         lines.append("    </Outputs>")
         lines.append("    <InitialUnknowns>")
-        for output in outputs:
-            deps = [index[d] for d in output.depends]
+        # outputs and calculated parameters (FMI 2.0 sec. 2.2.8), in index order
+        for unknown in sorted(outputs + spec.of("calculatedParameter"), key=lambda v: index[v.name]):
+            deps = [index[d] for d in unknown.depends]
             deps += [index[p.name] for p in spec.of("parameter")]
-            lines.append(f'      <Unknown index="{index[output.name]}" dependencies="{" ".join(map(str, sorted(deps)))}"/>')
+            lines.append(f'      <Unknown index="{index[unknown.name]}" dependencies="{" ".join(map(str, sorted(deps)))}"/>')
         lines.append("    </InitialUnknowns>")
     lines.append("  </ModelStructure>")
     lines.append("</fmiModelDescription>")
