@@ -1,0 +1,204 @@
+"""Studies on a real Dask deployment: scheduler and workers as separate processes, a killed
+client and a killed worker, then resume. Every wait has a generous timeout; nothing is timed.
+"""
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from orchestrator.cli import main
+from orchestrator.study import load_results, load_study, run_study
+
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+BIN = Path(sys.executable).parent
+MODULE = Path(__file__).stem
+WAIT = 180.0                      # seconds: generous for a loaded 2-core machine
+N = 4                             # 4 x 4 = 16 points
+
+
+def slow(config, point, seed, options):
+    """A deterministic task that takes a while, so that a study can be interrupted."""
+    time.sleep(options.get("sleep", 0.0))
+    env = config["components"]["environment"]
+    return {"y": env["k"] * 1e3 + env["b"] + (seed % 997) * 1e-6}
+
+
+def expected(n=N, seed=5):
+    from orchestrator.study.definition import point_seed
+    import numpy as np
+
+    ks, bs = np.linspace(2.0, 20.0, n), np.linspace(100.0, 2000.0, n)
+    return {i: float(k) * 1e3 + float(b) + (point_seed(seed, i) % 997) * 1e-6
+            for i, (k, b) in enumerate((k, b) for k in ks for b in bs)}
+
+
+def write_study(directory, sleep):
+    directory = Path(directory)
+    (directory / "base.toml").write_text('[components.environment]\nfmu = "MassSpringDamper"\n'
+                                         'k = 1.0\nb = 1.0\n')
+    path = directory / "study.toml"
+    path.write_text(f"""
+[study]
+name = "slow"
+base = "base.toml"
+seed = 5
+[[parameter]]
+name = "k"
+path = "components.environment.k"
+linspace = [2.0, 20.0, {N}]
+[[parameter]]
+name = "b"
+path = "components.environment.b"
+linspace = [100.0, 2000.0, {N}]
+[task]
+kind = "python"
+function = "{MODULE}:slow"
+sleep = {sleep}
+[execution]
+batch_size = 1
+""")
+    return path
+
+
+@pytest.fixture
+def env(monkeypatch):
+    """Environment for child processes: they import this module and the project."""
+    path = os.pathsep.join([str(TESTS), str(ROOT)])
+    monkeypatch.setenv("PYTHONPATH", path)
+    monkeypatch.syspath_prepend(str(TESTS))
+    return {**os.environ, "PYTHONPATH": path}
+
+
+def wait_for(condition, what):
+    deadline = time.monotonic() + WAIT
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def stored(store):
+    """Number of rows in a store that another process is writing (0 before it exists)."""
+    try:
+        with sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=30) as db:
+            return db.execute("SELECT COUNT(*) FROM points").fetchone()[0]
+    except sqlite3.OperationalError:
+        return 0
+
+
+def check_complete(out):
+    """Every point exactly once, with the values of an uninterrupted run."""
+    frame = load_results(out)
+    assert list(frame.point_id) == list(range(N * N))
+    assert set(frame.status) == {"ok"}
+    assert dict(zip(frame.point_id, frame.y)) == expected()
+
+
+@pytest.fixture
+def cluster(tmp_path, env):
+    """A `dask scheduler` and two `dask worker` processes on loopback; yields
+    (address, [worker processes]) and stops them all afterwards."""
+    scheduler_file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(scheduler_file)],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        wait_for(scheduler_file.exists, "the scheduler file")
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                [str(BIN / "dask"), "worker", "--scheduler-file", str(scheduler_file),
+                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        import json
+
+        address = json.loads(scheduler_file.read_text())["address"]
+        from distributed import Client
+
+        with Client(address, timeout=WAIT) as client:
+            client.wait_for_workers(2, timeout=WAIT)
+        yield address, procs[1:]
+    finally:
+        for proc in reversed(procs):
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def test_study_through_an_existing_scheduler(tmp_path, cluster):
+    address, _ = cluster
+    path = write_study(tmp_path, sleep=0.0)
+    result = CliRunner().invoke(main, ["study", str(path), "--scheduler", address,
+                                       "--out", str(tmp_path / "out"), "--no-progress"])
+    assert result.exit_code == 0, result.output
+    assert f"{N * N} points: {N * N} ok, 0 failed" in result.output
+    check_complete(tmp_path / "out")
+    workers = set(load_results(tmp_path / "out").worker)
+    assert workers and all(w.startswith("tcp://127.0.0.1:") for w in workers)
+
+
+def test_killed_worker_loses_nothing(tmp_path, cluster):
+    """SIGKILL one of two workers part-way: its batch moves to the other, nothing is lost."""
+    address, workers = cluster
+    path = write_study(tmp_path, sleep=0.3)
+    store = tmp_path / "out" / "results.sqlite"
+    import threading
+
+    def kill_when_started():
+        wait_for(lambda: stored(store) >= 3, "the first points")
+        workers[0].send_signal(signal.SIGKILL)
+
+    killer = threading.Thread(target=kill_when_started, daemon=True)
+    killer.start()
+    run = run_study(load_study(path), tmp_path / "out", scheduler=address, progress=False)
+    killer.join(timeout=WAIT)
+    assert workers[0].poll() is not None                 # the worker really died
+    assert run.counts == {"ok": N * N}
+    check_complete(tmp_path / "out")
+    assert run_study(load_study(path), tmp_path / "out", scheduler=address, resume=True,
+                     progress=False).computed == 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["ctrl-c", "kill-9"])
+def test_interrupted_client_resumes(tmp_path, env, sig):
+    """Interrupt `telecosim study` (Ctrl-C, or kill -9 of the client and its local cluster)
+    part-way; --resume computes only the rest; every point ends stored once, same values."""
+    path = write_study(tmp_path, sleep=0.2)
+    out = tmp_path / "out"
+    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
+               str(path), "--out", str(out), "--workers", "1", "--no-progress"]
+    proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        wait_for(lambda: stored(out / "results.sqlite") >= 3 or proc.poll() is not None,
+                 "the first points")
+        assert proc.poll() is None, proc.communicate()[0]
+        os.killpg(proc.pid, sig)                         # the whole group, as a terminal does
+        output = proc.communicate(timeout=WAIT)[0]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    before = stored(out / "results.sqlite")
+    assert 3 <= before < N * N
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "--resume" in output
+    run = run_study(load_study(path), out, resume=True, workers=1, processes=False,
+                    progress=False)
+    assert run.computed == N * N - before
+    check_complete(out)
