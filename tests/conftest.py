@@ -120,3 +120,36 @@ def slave(fmu, tmp_path_factory):
     yield make
     for instance in instances:
         instance.fmu.freeInstance()
+
+
+def replay_from_state(first, second, point, mid, n):
+    """Check of FMU-state save/restore: the outputs of points ``mid..n-1`` three ways.
+
+    ``point(instance, k)`` sets the inputs of point ``k``, returns the outputs and steps. The
+    points ``0..mid-1`` run on ``first``, whose state is then taken and serialised; the rest
+    runs on (reference), then again after ``fmi2SetFMUstate`` on ``first`` (restored) and
+    on ``second`` (an initialised instance) after de-serialising (deserialised).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (reference, restored, deserialised) outputs.
+    """
+    import numpy as np
+
+    for k in range(mid):
+        point(first, k)
+    t_mid = first.time
+    state = first.fmu.getFMUstate()
+    serialized = first.fmu.serializeFMUstate(state)
+    reference = np.array([point(first, k) for k in range(mid, n)])
+    first.fmu.setFMUstate(state)
+    first.fmu.freeFMUstate(state)
+    first.time = t_mid
+    restored = np.array([point(first, k) for k in range(mid, n)])
+    copy = second.fmu.deSerializeFMUstate(serialized)
+    second.fmu.setFMUstate(copy)
+    second.fmu.freeFMUstate(copy)
+    second.time = t_mid
+    deserialised = np.array([point(second, k) for k in range(mid, n)])
+    return reference, restored, deserialised

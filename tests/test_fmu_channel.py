@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
+from conftest import replay_from_state
+
 H = 1e-3
 
 
@@ -149,22 +151,11 @@ def drive(channel, u, v, ks):
 def test_state_restore_and_serialization_continue_bit_for_bit(slave):
     n, mid = 600, 350  # mid beyond several buffer drops (the window is ~40 steps)
     u, v = signals(n + 1, seed=5)
-    channel = slave("DelayChannel").initialize(**PARAMETERS)
-    drive(channel, u, v, range(mid))
-    t_mid = channel.time
-    state = channel.fmu.getFMUstate()
-    serialized = channel.fmu.serializeFMUstate(state)
-    reference = drive(channel, u, v, range(mid, n))
-    channel.fmu.setFMUstate(state)
-    channel.time = t_mid
-    assert np.array_equal(drive(channel, u, v, range(mid, n)), reference)
-    channel.fmu.freeFMUstate(state)
-    other = slave("DelayChannel", instance="other").initialize(**PARAMETERS)
-    restored = other.fmu.deSerializeFMUstate(serialized)
-    other.fmu.setFMUstate(restored)
-    other.fmu.freeFMUstate(restored)
-    other.time = t_mid
-    assert np.array_equal(drive(other, u, v, range(mid, n)), reference)
+    first = slave("DelayChannel").initialize(**PARAMETERS)
+    second = slave("DelayChannel", instance="other").initialize(**PARAMETERS)
+    reference, restored, deserialised = replay_from_state(
+        first, second, lambda channel, k: drive(channel, u, v, [k])[0], mid, n)
+    assert np.array_equal(restored, reference) and np.array_equal(deserialised, reference)
 
 
 def test_instances_are_independent(slave):

@@ -6,6 +6,8 @@ import scipy.signal
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 
+from conftest import replay_from_state
+
 # (m_d, b_d, h): the default device, no friction (b_d = 0), and steps whose decay b_d h / m_d
 # is 5, 1.2 and 0.75, which exercise both branches of the phi-function evaluation.
 CASES = [(0.5, 2.0, 1e-3), (0.5, 0.0, 1e-3), (0.01, 50.0, 1e-3), (0.5, 2.0, 0.3), (0.2, 0.3, 0.5)]
@@ -97,3 +99,19 @@ def test_bad_parameter(slave, parameters, name):
     with pytest.raises(FMICallException):
         hsi.initialize(**parameters)
     assert any(f"parameter {name}" in message for message in hsi.messages), hsi.messages
+
+
+def test_state_restore_continues_bit_for_bit(slave):
+    u = forces(3)
+
+    def point(hsi, k):
+        hsi.set(f_h=u[k, 0], f_m=u[k, 1])
+        out = hsi.get("x_m", "xdot_m")
+        hsi.derivatives(f_h=(u[k + 1, 0] - u[k, 0]) / 1e-3, f_m=0.0)
+        hsi.step(1e-3)
+        return out
+
+    reference, restored, deserialised = replay_from_state(
+        slave("HSI").initialize(m_d=0.3, b_d=1.0, v0=0.1), slave("HSI", "other").initialize(),
+        point, 100, N)
+    assert np.array_equal(restored, reference) and np.array_equal(deserialised, reference)

@@ -5,6 +5,7 @@ import pytest
 import scipy.signal
 from fmpy.fmi1 import FMICallException
 
+from conftest import replay_from_state
 from orchestrator.spec import COMPONENTS_DIR
 
 H = 1e-3          # communication step
@@ -189,3 +190,20 @@ def test_bad_csv(slave, tmp_path, text, detail):
     with pytest.raises(FMICallException):
         human.initialize(profile="csv", csv_file=str(path))
     assert any("parameter csv_file" in m and detail in m for m in human.messages), human.messages
+
+
+def test_state_restore_continues_bit_for_bit(slave):
+    """The CSV table (buffers) and the backward-difference memory come back with the state."""
+    parameters = dict(profile="csv", csv_file="example_trajectory.csv", m_h=0.4)
+    inputs = np.random.default_rng(3).normal(scale=0.01, size=(400, 2))
+
+    def point(human, k):
+        human.set(x_m=inputs[k, 0], xdot_m=inputs[k, 1])
+        out = human.get("f_h", "x_d", "xdot_d")
+        human.step(H)
+        return out
+
+    reference, restored, deserialised = replay_from_state(
+        slave("Human").initialize(**parameters), slave("Human", "other").initialize(),
+        point, 150, 400)
+    assert np.array_equal(restored, reference) and np.array_equal(deserialised, reference)
