@@ -53,3 +53,8 @@ main.add_command(_study)
 from .validate import validate as _validate  # noqa: E402  (registration of `telecosim validate`)
 
 main.add_command(_validate)
+
+from .run_cli import demo as _demo, run as _run  # noqa: E402  (`telecosim run` and `telecosim demo`)
+
+main.add_command(_run)
+main.add_command(_demo)

@@ -424,9 +424,10 @@ def system_from_document(doc: Document) -> System:
     connected = {c.target for c in connections}
     for comp in components.values():
         for port in comp.interface.of("input"):
-            if (comp.name, port.name) not in connected:
-                message = (f"{doc.path}: input {comp.name}.{port.name} is not connected; its start "
-                           f"value {comp.value(port.name)!r} is used.")
+            if (comp.name, port.name) not in connected and port.name not in comp.values:
+                message = (f"{doc.path or '<config>'}: input {comp.name}.{port.name} is not connected; "
+                           f"its start value {comp.value(port.name)!r} is used (set "
+                           f"{comp.key}.{port.name} to silence this).")
                 system.warnings.append(message)
                 warnings.warn(message, ConfigWarning, stacklevel=2)
     return system

@@ -1,0 +1,228 @@
+"""Co-simulation results: energy through the power ports, files and plots.
+
+Files written by :func:`write` into one directory:
+
+``results.csv``
+    ``time`` and every recorded signal, then the energies ``E:<port>`` (17 significant
+    digits, so the numbers read back exactly).
+``results.parquet``
+    The same columns, compressed; every field carries its unit in the field metadata
+    (``unit``), the file metadata holds the summary (key ``telecosim``). Parquet rather than
+    ``.npz`` because it is columnar, compressed and typed, stores per-column metadata for the
+    units, and opens directly in pandas, polars, R (arrow), Julia and MATLAB, not only in numpy.
+``summary.json``
+    Config hash, steps, wall time, real-time factor, loop statistics, the energy through each
+    power port and through the channel (final value and minimum), and the error if the run
+    failed.
+``traces.png``, ``energy.png``
+    The recorded signals grouped by unit, and the energies (matplotlib, Agg backend).
+
+Energy. A *power port* is a pair of connections between two instances carrying a velocity
+(``m/s``) one way and a force (``N``) the other way; its energy is the passivity observer
+``E(t) = integral_0^t f v dt`` (trapezoidal rule over the communication points), positive when
+energy flows in the direction of the velocity signal (for the reaction forces ``f_m``, ``f_e``:
+into the environment side; for ``f_h -> hsi``: the work of the hand on the handle). The
+*channel* is the group of the DelayChannel and scattering instances; its energy is the power
+flowing into that group at both ends, in the physical variables at the scattering ports:
+``E_channel(t) = integral (f_m xdot_m - f_e xdot_s) dt`` for the shipped loops. A passive
+channel keeps ``E_channel(t) >= 0``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+CHANNEL_FMUS = ("DelayChannel", "ScatteringLeft", "ScatteringRight")
+
+
+@dataclass(frozen=True)
+class PowerPort:
+    """A velocity/force pair between two instances; ``E = integral force * velocity dt``."""
+
+    velocity: str  # "instance.output" of the velocity signal
+    force: str     # "instance.output" of the force signal
+    sender: str    # instance that sends the velocity
+    receiver: str  # instance that receives it
+
+    @property
+    def name(self) -> str:
+        return f"{self.velocity}*{self.force}"
+
+
+def _kind(system, connection) -> str | None:
+    units = {system.port(connection.source).unit, system.port(connection.target).unit} - {None, ""}
+    return {"m/s": "velocity", "N": "force"}.get(units.pop()) if len(units) == 1 else None
+
+
+def power_ports(system) -> list:
+    """The power ports of a system (see the module docstring), in connection order."""
+    ports = []
+    for v in system.connections:
+        if _kind(system, v) != "velocity":
+            continue
+        a, b = v.source[0], v.target[0]
+        for f in system.connections:
+            if f.source[0] == b and f.target[0] == a and _kind(system, f) == "force":
+                port = PowerPort(".".join(v.source), ".".join(f.source), a, b)
+                if port not in ports:
+                    ports.append(port)
+                break
+    return ports
+
+
+def channel_group(system) -> set:
+    """Instances forming the channel: every DelayChannel and scattering block."""
+    return {c.name for c in system.components.values() if c.builtin in CHANNEL_FMUS}
+
+
+def energy_signals(system) -> list:
+    """The ``(instance, output)`` signals the energies need (always recorded)."""
+    signals = []
+    for port in power_ports(system):
+        for text in (port.velocity, port.force):
+            signal = tuple(text.split("."))
+            if signal not in signals:
+                signals.append(signal)
+    return signals
+
+
+def integrate(times: np.ndarray, power: np.ndarray) -> np.ndarray:
+    """Cumulative trapezoidal integral, 0 at the first point."""
+    out = np.zeros_like(power)
+    if len(power) > 1:
+        out[1:] = np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(times))
+    return out
+
+
+def energies(system, names: list, times: np.ndarray, data: np.ndarray) -> dict:
+    """``{"E:<port>": E(t)}`` for every power port, and ``"E:channel"`` when there is one."""
+    column = {n: data[:, k] for k, n in enumerate(names)}
+    group = channel_group(system)
+    out, channel = {}, None
+    for port in power_ports(system):
+        power = column[port.force] * column[port.velocity]
+        out[f"E:{port.name}"] = integrate(times, power)
+        inside = (port.receiver in group, port.sender in group)
+        if group and inside[0] != inside[1]:
+            signed = power if inside[0] else -power
+            channel = signed if channel is None else channel + signed
+    if channel is not None:
+        out["E:channel"] = integrate(times, channel)
+    return out
+
+
+def summary_energy(series: dict) -> dict:
+    """Final value and minimum of each energy (J)."""
+    return {name[2:]: {"final": float(e[-1]) if len(e) else 0.0,
+                       "min": float(e.min()) if len(e) else 0.0} for name, e in series.items()}
+
+
+def write(directory: Path, times: np.ndarray, names: list, units: list, data: np.ndarray,
+          series: dict, summary: dict, plots: bool = True) -> list:
+    """Write CSV, Parquet, summary.json and (optionally) the plots; return the paths."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    columns = ["time"] + list(names) + list(series)
+    column_units = ["s"] + list(units) + ["J"] * len(series)
+    table = np.column_stack([times, data] + [series[k] for k in series]) if len(times) else \
+        np.zeros((0, len(columns)))
+    csv = directory / "results.csv"
+    np.savetxt(csv, table, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
+    fields = [pa.field(name, pa.float64(), metadata={"unit": unit})
+              for name, unit in zip(columns, column_units)]
+    schema = pa.schema(fields, metadata={"telecosim": json.dumps(summary)})
+    arrow = pa.Table.from_arrays([pa.array(table[:, k]) for k in range(len(columns))], schema=schema)
+    parquet = directory / "results.parquet"
+    pq.write_table(arrow, parquet, compression="zstd")
+    summary_path = directory / "summary.json"
+    summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+    paths = [csv, parquet, summary_path]
+    if plots and len(times) > 1:
+        paths += plot(directory, times, names, units, data, series)
+    return paths
+
+
+def read(directory: Path):
+    """Read ``results.parquet`` back as a pandas DataFrame (units in ``df.attrs['units']``)."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(Path(directory) / "results.parquet")
+    frame = table.to_pandas()
+    frame.attrs["units"] = {f.name: f.metadata[b"unit"].decode() for f in table.schema}
+    frame.attrs["summary"] = json.loads(table.schema.metadata[b"telecosim"])
+    return frame
+
+
+def plot(directory: Path, times, names, units, data, series) -> list:
+    """``traces.png`` (one panel per unit) and ``energy.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = {}
+    for k, (name, unit) in enumerate(zip(names, units)):
+        groups.setdefault(unit or "1", []).append(k)
+    fig, axes = plt.subplots(len(groups), 1, sharex=True, squeeze=False,
+                             figsize=(9, 2.2 * len(groups) + 0.8))
+    for ax, (unit, ks) in zip(axes[:, 0], groups.items()):
+        for k in ks:
+            ax.plot(times, data[:, k], label=names[k], lw=1)
+        ax.set_ylabel(unit if unit != "1" else "wave / -")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right", ncol=2)
+    axes[-1, 0].set_xlabel("time / s")
+    fig.tight_layout()
+    traces = Path(directory) / "traces.png"
+    fig.savefig(traces, dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for name, e in series.items():
+        ax.plot(times, e, label=name[2:], lw=2 if name == "E:channel" else 1)
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("time / s")
+    ax.set_ylabel("energy E(t) = integral f v dt / J")
+    ax.set_title("passivity observer (channel: E >= 0 when passive)")
+    ax.grid(alpha=0.3)
+    if series:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    energy = Path(directory) / "energy.png"
+    fig.savefig(energy, dpi=110)
+    plt.close(fig)
+    return [traces, energy]
+
+
+def estimate_impedance(times, velocity, force, frequencies, t_from: float) -> np.ndarray:
+    """``Z(jw) = F(jw) / V(jw)`` at known excitation frequencies, by least squares.
+
+    Over ``t >= t_from`` (after the transient), both signals are fitted jointly by a constant
+    and ``a_i cos(w_i t) + b_i sin(w_i t)`` for every frequency; the phasors ``a_i - j b_i`` of
+    force and velocity give ``Z``. Exact for a linear loop in steady state (the fit needs the
+    window to resolve the frequencies: at least a few periods of their smallest spacing).
+
+    Parameters
+    ----------
+    times, velocity, force : array_like
+        Samples at the communication points.
+    frequencies : array_like
+        Excitation frequencies (rad/s), distinct and > 0.
+    t_from : float
+        Start of the fitting window (s).
+    """
+    times = np.asarray(times)
+    keep = times >= t_from
+    t = times[keep]
+    w = np.asarray(frequencies, dtype=float)
+    basis = np.column_stack([np.ones_like(t)] + [f(wk * t) for wk in w for f in (np.cos, np.sin)])
+    coef, *_ = np.linalg.lstsq(basis, np.column_stack([np.asarray(velocity)[keep],
+                                                       np.asarray(force)[keep]]), rcond=None)
+    phasor = coef[1::2] - 1j * coef[2::2]
+    return phasor[:, 1] / phasor[:, 0]

@@ -1,0 +1,160 @@
+"""The ``telecosim run`` and ``telecosim demo`` commands."""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+import click
+
+from .cli import user_errors
+
+ROOT = Path(__file__).resolve().parent.parent
+EYE_CONFIG = ROOT / "configs" / "eye_surgery.toml"
+DEMO_OUT = Path("out") / "demo"
+#: frequencies (rad/s) at which the demo compares the displayed impedance with the tissue's
+DEMO_FREQUENCIES = (2.0, 5.0, 10.0, 20.0, 50.0)
+
+
+def _report(result, out: Path) -> None:
+    s = result.summary
+    for warning in s["warnings"]:
+        click.echo(f"warning: {warning}", err=True)
+    rate = s["steps_per_second"]
+    click.echo(f"{s['steps']} steps of {s['step']:g} s ({s['simulated_time_s']:g} s simulated) in "
+               f"{s['stepping_time_s']:.3g} s with the {s['engine']} engine"
+               + (f": {rate:,.0f} steps/s, {s['real_time_factor']:.3g} x real time" if rate else ""))
+    channel = s["energy_J"].get("channel")
+    if channel:
+        click.echo(f"channel energy E(T) = {channel['final']:.4g} J, min E(t) = {channel['min']:.4g} J"
+                   f" ({'passive' if s['channel_passive'] else 'ACTIVE: E(t) < 0'})")
+    click.echo(f"wrote {', '.join(p.name for p in result.files)} to {out}")
+
+
+def _simulate_and_write(config, overrides, out, engine, plots):
+    from .simulate import simulate
+    from .system import ConfigWarning
+
+    with warnings.catch_warnings():  # the CLI prints them once, in _report
+        warnings.simplefilter("ignore", ConfigWarning)
+        result = simulate(config, overrides, engine=engine, raise_errors=False)
+    if out is None:
+        out = result.system.output_dir or Path("out") / Path(str(config)).stem
+    out = Path(out)
+    result.write(out, plots=plots)
+    _report(result, out)
+    if result.error is not None:
+        click.echo(f"error: {result.summary['error']}", err=True)
+        click.echo(f"(the {result.summary['steps']} steps computed before the failure were written)",
+                   err=True)
+        sys.exit(1)
+    return result
+
+
+@click.command("run")
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output directory (default: [output] dir of the config, else out/<config name>).")
+@click.option("--set", "overrides", multiple=True, metavar="DOTTED.PATH=VALUE",
+              help="Override a config value, e.g. --set components.channel.T1=0.02 (repeatable).")
+@click.option("--engine", type=click.Choice(["auto", "compiled", "python"]), default="auto",
+              show_default=True, help="auto: the compiled engine when available, else python.")
+@click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@user_errors
+def run(config, out, overrides, engine, no_plots):
+    """Co-simulate the system CONFIG; write results.csv, results.parquet, summary.json, plots.
+
+    FMUs whose sources changed are rebuilt first.
+    """
+    _simulate_and_write(config, overrides, out, engine, not no_plots)
+
+
+def _optimised_overrides(doc) -> tuple[list, str]:
+    """``--set`` overrides applying the transparency-optimal M for the eye config, and a label."""
+    try:
+        from .analysis.environment import make_environment
+        from .optimize import certified_optimum
+    except ImportError:
+        return [], "standard wave variables (orchestrator.optimize is not available)"
+    env_table = doc.get("components.environment")
+    params = {k: v for k, v in env_table.items() if k != "fmu"}
+    T = doc.number("components.channel.T1") + doc.number("components.channel.T2")
+    opt = doc.get("optimize", {}) or {}
+    kwargs = {k: opt[k] for k in ("bounds", "b_max") if k in opt}
+    optimum = certified_optimum(make_environment(env_table["fmu"], params), T,
+                                cls=opt.get("class", "symmetric"), **kwargs)
+    B, theta = optimum.B, float(optimum.theta)
+    overrides = []
+    for side in ("scattering_l", "scattering_r"):
+        overrides.append(f'components.{side}.mode="generalized"')
+        for (i, j), name in zip(((0, 0), (0, 1), (1, 0), (1, 1)), ("b11", "b12", "b21", "b22")):
+            overrides.append(f"components.{side}.{name}={float(B[i, j])!r}")
+        overrides.append(f"components.{side}.theta={theta!r}")
+    label = (f"optimised {optimum.cls} B = [[{B[0, 0]:.4g}, {B[0, 1]:.4g}], [{B[1, 0]:.4g}, "
+             f"{B[1, 1]:.4g}]], theta = {optimum.theta_deg:.2f} deg (J = {optimum.J:.4g})")
+    return overrides, label
+
+
+def scattering_matrix_of(system):
+    """``M = R(theta) B`` of the system's left scattering block (from its parameter values)."""
+    import numpy as np
+
+    from .analysis.scattering import rotation, wave_variables
+
+    left = next(c for c in system.components.values() if c.builtin == "ScatteringLeft")
+    if left.value("mode") == "wave":
+        B, theta = wave_variables(left.value("b"))
+    else:
+        B = np.array([[left.value("b11"), left.value("b12")], [left.value("b21"), left.value("b22")]])
+        theta = left.value("theta")
+    return rotation(theta) @ B
+
+
+def multisine_frequencies(human) -> list:
+    """The component frequencies of the Human FMU's multisine profile (log-spaced w0..w1)."""
+    n, w0, w1 = human.value("n_sines"), human.value("w0"), human.value("w1")
+    return [w0 * (w1 / w0) ** ((i / (n - 1)) if n > 1 else 0.0) for i in range(n)]
+
+
+@click.command("demo")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=str(DEMO_OUT), show_default=True)
+@click.option("--engine", type=click.Choice(["auto", "compiled", "python"]), default="auto",
+              show_default=True)
+@user_errors
+def demo(out, engine):
+    """The eye-surgery loop (Section 6: 1 kHz, 10 ms each way) with a transparency-optimised M.
+
+    Runs configs/eye_surgery.toml with the M found by orchestrator.optimize (standard wave
+    variables when the optimizer is not available), writes the results to OUT and prints how
+    close the displayed impedance is to the tissue's: Z_h estimated from the co-simulation's
+    f_m and xdot_m at the human's multisine frequencies, and eq. (7) for the applied M.
+    """
+    import numpy as np
+
+    from .analysis.environment import make_environment
+    from .analysis.impedance import displayed_impedance
+    from .config import load_document
+    from .results import estimate_impedance
+
+    doc = load_document(EYE_CONFIG)
+    overrides, label = _optimised_overrides(doc)
+    click.echo(f"eye-surgery loop (1 kHz, 10 ms each way), M: {label}")
+    result = _simulate_and_write(EYE_CONFIG, overrides, out, engine, True)
+    system = result.system
+    env = system.components["environment"]
+    w = np.array(multisine_frequencies(system.components["human"]))
+    s = 1j * w
+    Ze = make_environment(env.builtin, env.values).response(s)[0]
+    T = system.components["channel"].value("T1") + system.components["channel"].value("T2")
+    Zh_model = displayed_impedance(scattering_matrix_of(system), Ze, s, T)
+    settle = system.start + 0.5 * (system.stop - system.start)
+    Zh_cosim = estimate_impedance(result.times, result["hsi.xdot_m"], result["scattering_l.f_m"],
+                                  w, settle)
+    click.echo(f"displayed impedance vs tissue (co-simulation estimate from f_m / xdot_m over "
+               f"t >= {settle:g} s):")
+    click.echo("  w [rad/s]    |Z_e| [N s/m]  |Z_h| eq.7   |Z_h| cosim   |Z_h - Z_e| / |Z_e|: eq.7  cosim")
+    for k, wk in enumerate(w):
+        click.echo(f"  {wk:9.3g}  {abs(Ze[k]):12.4g}  {abs(Zh_model[k]):10.4g}  {abs(Zh_cosim[k]):11.4g}"
+                   f"  {abs(Zh_model[k] - Ze[k]) / abs(Ze[k]):24.3f}  "
+                   f"{abs(Zh_cosim[k] - Ze[k]) / abs(Ze[k]):6.3f}")
