@@ -1,0 +1,229 @@
+"""The compiled master: runs a :class:`~orchestrator.plan.Plan` in C, bit-identical to Python.
+
+:func:`run_plan` is a drop-in for :func:`orchestrator.master.run`: same arguments, same
+:class:`~orchestrator.master.Trace` (the same rows, errors and loop statistics). The plan is
+flattened into the tables of ``engine.c`` (see its ``EnginePlan``), the FMUs' ``fmi2GetReal``,
+``fmi2SetReal`` and ``fmi2DoStep`` are taken from the libraries fmpy already loaded, and the
+stepping loop (Newton on the algebraic loops included) runs in compiled code, recording into a
+preallocated NumPy array. The library is compiled on first use (:mod:`.library`).
+
+Examples
+--------
+>>> from orchestrator.system import load_system, make_plan       # doctest: +SKIP
+>>> plan = make_plan(load_system("configs/section5.toml"))       # doctest: +SKIP
+>>> plan.instantiate()                                           # doctest: +SKIP
+>>> trace = run_plan(plan)                                       # doctest: +SKIP
+>>> plan.free()                                                  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+import time as _time
+from ctypes import POINTER, Structure, c_double, c_int64, c_uint, c_void_p
+
+import numpy as np
+
+from ..master import Trace
+from ..plan import FMUError, Get, LoopError, Plan, SolveLoop
+from .library import build_engine, load_engine
+
+__all__ = ["run_plan", "build_engine"]
+
+OP_GET, OP_SET, OP_LOOP = 0, 1, 2
+ENGINE_OK, ENGINE_FMU_ERROR, ENGINE_NO_CONVERGENCE, ENGINE_SINGULAR = 0, 1, 2, 3
+FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
+CHUNK = 10_000  # communication points per call into C (between progress-bar updates)
+
+
+class _Instance(Structure):
+    _fields_ = [("component", c_void_p), ("get_real", c_void_p), ("set_real", c_void_p),
+                ("do_step", c_void_p)]
+
+
+class _Op(Structure):
+    _fields_ = [("kind", c_int64), ("instance", c_int64), ("count", c_int64), ("offset", c_int64)]
+
+
+class _Loop(Structure):
+    _fields_ = [("first_op", c_int64), ("n_ops", c_int64), ("m", c_int64), ("unknowns", c_int64),
+                ("computed", c_int64), ("max_iterations", c_int64), ("tolerance", c_double)]
+
+
+class _Plan(Structure):
+    _fields_ = [(name, c_int64) for name in ("n_instances", "n_point", "n_loops", "n_do_step",
+                                             "n_record", "n_slots", "n_steps")] + [
+        ("instances", POINTER(_Instance)), ("ops", POINTER(_Op)), ("loops", POINTER(_Loop)),
+        ("vrs", POINTER(c_uint)), ("slots", POINTER(c_int64)), ("do_step", POINTER(c_int64)),
+        ("record", POINTER(c_int64)), ("start", c_double), ("step", c_double)]
+
+
+class _Error(Structure):
+    _fields_ = [(name, c_int64) for name in ("code", "instance", "loop", "status", "iterations")] + [
+        ("time", c_double), ("residual", c_double), ("function", c_int64)]
+
+
+class _LoopStats(Structure):
+    _fields_ = [("newton_iterations", c_int64), ("jacobians", c_int64),
+                ("max_iterations_per_point", c_int64)]
+
+
+def _library() -> ctypes.CDLL:
+    lib = load_engine()
+    lib.engine_new.restype = c_void_p
+    lib.engine_new.argtypes = [POINTER(_Plan), c_void_p, POINTER(_LoopStats)]
+    lib.engine_advance.restype = c_int64
+    lib.engine_advance.argtypes = [c_void_p, c_int64, c_void_p]
+    lib.engine_rows.restype = c_int64
+    lib.engine_rows.argtypes = [c_void_p]
+    lib.engine_error.restype = None
+    lib.engine_error.argtypes = [c_void_p, POINTER(_Error)]
+    lib.engine_free.restype = None
+    lib.engine_free.argtypes = [c_void_p]
+    return lib
+
+
+def _address(function) -> int:
+    return ctypes.cast(function, c_void_p).value
+
+
+def _array(ctype, items):
+    items = list(items)
+    return (ctype * max(1, len(items)))(*items)
+
+
+class _Tables:
+    """The plan flattened into the C tables (kept alive for the run)."""
+
+    def __init__(self, plan: Plan):
+        self.ops, self.loops, self.vrs, self.slots = [], [], [], []
+        loop_ops, point = [], []
+        for op in plan.point:
+            if isinstance(op, SolveLoop):
+                point.append((OP_LOOP, 0, 0, len(loop_ops)))
+                loop_ops.append(op)
+            else:
+                point.append(self._call(op))
+        self.ops.extend(point)
+        tears = []
+        for op in loop_ops:
+            first = len(self.ops)
+            self.ops.extend(self._call(sub) for sub in op.ops)
+            tears.append((first, len(op.ops), op))
+        for first, n_ops, op in tears:  # tear slots after every Get/Set's slots
+            unknowns = len(self.slots)
+            self.slots.extend(op.unknowns)
+            computed = len(self.slots)
+            self.slots.extend(op.computed)
+            self.loops.append((first, n_ops, len(op.unknowns), unknowns, computed,
+                               op.max_iterations, op.tolerance))
+        self.loop_ops = loop_ops
+        self.n_point = len(point)
+
+    def _call(self, op) -> tuple:
+        offset = len(self.slots)
+        self.vrs.extend(op.vrs)
+        self.slots.extend(op.slots)
+        return (OP_GET if isinstance(op, Get) else OP_SET, op.instance, len(op.vrs), offset)
+
+    def struct(self, plan: Plan) -> _Plan:
+        instances = []
+        for inst in plan.instances:
+            slave = inst.slave
+            if slave is None:
+                raise RuntimeError(f"instance '{inst.name}' is not instantiated: call plan.instantiate() first")
+            instances.append(_Instance(slave.component, _address(slave.dll.fmi2GetReal),
+                                       _address(slave.dll.fmi2SetReal), _address(slave.dll.fmi2DoStep)))
+        self.keep = [
+            _array(_Instance, instances), _array(_Op, [_Op(*o) for o in self.ops]),
+            _array(_Loop, [_Loop(*lp) for lp in self.loops]), _array(c_uint, self.vrs),
+            _array(c_int64, self.slots), _array(c_int64, plan.do_step),
+            _array(c_int64, (int(s) for s in plan.record))]
+        return _Plan(len(instances), self.n_point, len(self.loops), len(plan.do_step),
+                     len(plan.record), plan.n_slots, plan.n_steps, *self.keep,
+                     float(plan.start), float(plan.step))
+
+
+def _error(plan: Plan, tables: _Tables, error: _Error) -> Exception:
+    """The exception the Python master raises for the same failure."""
+    from fmpy.fmi1 import FMICallException
+
+    if error.code == ENGINE_FMU_ERROR:
+        inst = plan.instances[error.instance]
+        function = FUNCTIONS[error.function]
+        messages = list(inst.messages) or [str(FMICallException(function, error.status))]
+        return FMUError(inst.name, function, messages, error.time)
+    op = tables.loop_ops[error.loop]
+    signals = ", ".join(op.signals)
+    if error.code == ENGINE_SINGULAR:
+        return LoopError(f"singular loop Jacobian for the algebraic loop through {signals} at "
+                         f"t = {error.time:.6g} s: the loop's equations do not determine its "
+                         "signals (check the parameters, e.g. a singular scattering matrix).")
+    if error.code == ENGINE_NO_CONVERGENCE:
+        return LoopError(f"the algebraic loop through {signals} did not converge at "
+                         f"t = {error.time:.6g} s: residual {error.residual:.3g} > tolerance "
+                         f"{op.tolerance:.3g} after {error.iterations} Newton iterations. Check the "
+                         "loop's parameters, or raise simulation.loop_max_iterations / "
+                         "simulation.loop_tolerance.")
+    return MemoryError("the compiled master ran out of memory")
+
+
+def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = None) -> Trace:
+    """Run an instantiated plan in compiled code (same contract as :func:`orchestrator.master.run`).
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan, its instances instantiated and initialised (:meth:`Plan.instantiate`).
+    progress : bool, optional
+        Show a tqdm progress bar; default: when stderr is a terminal.
+    out : numpy.ndarray, optional
+        A C-contiguous float64 array of shape ``(plan.n_steps + 1, len(plan.record))`` to
+        record into (allocated when not given); ``Trace.data`` is a view of it.
+
+    Returns
+    -------
+    Trace
+        Bit-identical to the Python master's. Never raises for an FMU or loop failure: it is
+        returned in ``Trace.error`` (with the rows completed before it).
+    """
+    from tqdm import tqdm
+
+    if progress is None:
+        progress = sys.stderr.isatty()
+    lib = _library()
+    tables = _Tables(plan)
+    struct = tables.struct(plan)
+    shape = (plan.n_steps + 1, len(plan.record))
+    if out is None:
+        out = np.empty(shape, dtype=np.float64)
+    elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
+    values = np.array(plan.initial, dtype=np.float64, copy=True)
+    stats = (_LoopStats * max(1, len(tables.loops)))()
+    began = _time.perf_counter()
+    engine = lib.engine_new(ctypes.byref(struct), values.ctypes.data, stats)
+    if not engine:
+        raise MemoryError("the compiled master could not allocate its run state")
+    bar = tqdm(total=plan.n_steps, disable=not progress, unit="step", mininterval=0.5)
+    try:
+        code, done = ENGINE_OK, 0
+        while code == ENGINE_OK and done < plan.n_steps + 1:
+            code = lib.engine_advance(engine, done + CHUNK, out.ctypes.data)
+            done = lib.engine_rows(engine)
+            bar.update(min(done, plan.n_steps) - bar.n)
+        error = None
+        if code != ENGINE_OK:
+            details = _Error()
+            lib.engine_error(engine, ctypes.byref(details))
+            error = _error(plan, tables, details)
+    finally:
+        bar.close()
+        lib.engine_free(engine)
+    wall = _time.perf_counter() - began
+    loop_stats = [{"signals": list(op.signals), "tears": len(op.unknowns),
+                   "newton_iterations": s.newton_iterations, "jacobians": s.jacobians,
+                   "max_iterations_per_point": s.max_iterations_per_point}
+                  for op, s in zip(tables.loop_ops, stats)]
+    return Trace(plan.times()[:done], out[:done], wall, error, {"loops": loop_stats})

@@ -1,0 +1,347 @@
+/* telecosim compiled master: executes an orchestrator.plan.Plan in C.
+ *
+ * It follows the contract in orchestrator/plan.py to the letter, with the same operation
+ * order and the same floating-point expressions as the Python reference master
+ * (orchestrator/master.py), so both give bit-identical results (compile with
+ * -ffp-contract=off: no fused multiply-add).
+ *
+ * Python (orchestrator/engine/__init__.py) instantiates the FMUs through fmpy, flattens the
+ * plan into the tables of EnginePlan, and calls engine_new once and engine_advance in chunks
+ * (for a progress bar); all run state lives in the Engine object: no globals.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2FunctionTypes.h"
+
+#define EXPORT __attribute__((visibility("default")))
+
+/* Newton settings: the same constants as orchestrator/plan.py */
+#define PERTURBATION 1e-6
+#define STALL_RATIO 0.5
+
+enum { OP_GET = 0, OP_SET = 1, OP_LOOP = 2 };
+
+enum {
+    ENGINE_OK = 0,        /* the run reached the requested point */
+    ENGINE_FMU_ERROR = 1, /* an FMI call returned a status above fmi2Warning */
+    ENGINE_NO_CONVERGENCE = 2,
+    ENGINE_SINGULAR = 3,
+    ENGINE_NO_MEMORY = 4
+};
+
+/* One FMU instance: its component handle and the three functions the loop calls. */
+typedef struct {
+    fmi2Component component;
+    fmi2GetRealTYPE *get_real;
+    fmi2SetRealTYPE *set_real;
+    fmi2DoStepTYPE *do_step;
+} EngineInstance;
+
+/* One operation. Get/Set: instance, count values at offset in the vrs/slots tables.
+ * Loop: the index of the loop in EnginePlan.loops (instance and count unused). */
+typedef struct {
+    int64_t kind, instance, count, offset;
+} EngineOp;
+
+/* One algebraic loop: its sub-ops (Get/Set only) and m tear variables, whose slots are at
+ * unknowns .. unknowns+m-1 and computed .. computed+m-1 in the slots table. */
+typedef struct {
+    int64_t first_op, n_ops, m, unknowns, computed, max_iterations;
+    double tolerance;
+} EngineLoop;
+
+typedef struct {
+    int64_t n_instances, n_point, n_loops, n_do_step, n_record, n_slots, n_steps;
+    const EngineInstance *instances;
+    const EngineOp *ops; /* the point's ops are ops[0 .. n_point-1]; loop sub-ops follow */
+    const EngineLoop *loops;
+    const fmi2ValueReference *vrs;
+    const int64_t *slots;    /* slots of Get/Set values, then of the loops' tear variables */
+    const int64_t *do_step;  /* instance indices stepped after each point, in order */
+    const int64_t *record;   /* slots copied into each record row */
+    double start, step;
+} EnginePlan;
+
+/* What stopped a run (code != ENGINE_OK), and the loop statistics. */
+typedef struct {
+    int64_t code, instance, loop, status, iterations;
+    double time, residual;
+    int64_t function; /* 0 fmi2GetReal, 1 fmi2SetReal, 2 fmi2DoStep */
+} EngineError;
+
+typedef struct {
+    int64_t newton_iterations, jacobians, max_iterations_per_point;
+} EngineLoopStats;
+
+/* Per-loop solver state: the LU factors kept across points, and scratch vectors. */
+typedef struct {
+    int has_lu;
+    double *lu;     /* m x m, row-major: L below the diagonal (unit), U on and above */
+    int64_t *perm;  /* row permutation of the factorisation */
+    double *x, *r, *r_new, *xp, *rp, *d, *jac;
+} LoopState;
+
+typedef struct {
+    const EnginePlan *plan;
+    double *values;       /* plan.n_slots signal values */
+    double *buffer;       /* scratch for one Get/Set */
+    LoopState *loops;
+    EngineLoopStats *stats;
+    int64_t next;         /* index of the next communication point to compute */
+    EngineError error;
+} Engine;
+
+/* ------------------------------------------------------------------ Get / Set */
+
+static int run_call(Engine *e, const EngineOp *op, double t) {
+    const EnginePlan *p = e->plan;
+    const EngineInstance *inst = &p->instances[op->instance];
+    const fmi2ValueReference *vrs = p->vrs + op->offset;
+    const int64_t *slots = p->slots + op->offset;
+    size_t n = (size_t)op->count, k;
+    fmi2Status status;
+    if (op->kind == OP_GET) {
+        status = inst->get_real(inst->component, vrs, n, e->buffer);
+        if (status <= fmi2Warning)
+            for (k = 0; k < n; k++) e->values[slots[k]] = e->buffer[k];
+    } else {
+        for (k = 0; k < n; k++) e->buffer[k] = e->values[slots[k]];
+        status = inst->set_real(inst->component, vrs, n, e->buffer);
+    }
+    if (status <= fmi2Warning) return 1;
+    e->error.code = ENGINE_FMU_ERROR;
+    e->error.instance = op->instance;
+    e->error.function = op->kind == OP_GET ? 0 : 1;
+    e->error.status = status;
+    e->error.time = t;
+    return 0;
+}
+
+/* ------------------------------------------------------------------ loops */
+
+/* max_j |r_j| / (1 + |x_j|), with Python's max(): the first value, replaced by a larger one */
+static double residual_norm(const double *r, const double *x, int64_t m) {
+    double nu = fabs(r[0]) / (1.0 + fabs(x[0]));
+    int64_t j;
+    for (j = 1; j < m; j++) {
+        double q = fabs(r[j]) / (1.0 + fabs(x[j]));
+        if (q > nu) nu = q;
+    }
+    return nu;
+}
+
+/* F(x): set the tear values, run the sub-ops, r_j = computed_j - x_j */
+static int evaluate(Engine *e, const EngineLoop *loop, const double *x, double *r, double t) {
+    const EnginePlan *p = e->plan;
+    const int64_t *unknowns = p->slots + loop->unknowns, *computed = p->slots + loop->computed;
+    int64_t j, k;
+    for (j = 0; j < loop->m; j++) e->values[unknowns[j]] = x[j];
+    for (k = 0; k < loop->n_ops; k++)
+        if (!run_call(e, &p->ops[loop->first_op + k], t)) return 0;
+    for (j = 0; j < loop->m; j++) r[j] = e->values[computed[j]] - x[j];
+    return 1;
+}
+
+/* Doolittle LU with partial pivoting of s->jac into s->lu, s->perm; 0 when singular */
+static int lu_factor(LoopState *s, int64_t m) {
+    double *a = s->lu;
+    int64_t i, k, c;
+    memcpy(a, s->jac, (size_t)(m * m) * sizeof *a);
+    for (i = 0; i < m; i++) s->perm[i] = i;
+    for (k = 0; k < m - 1; k++) {
+        int64_t p = k;
+        for (i = k + 1; i < m; i++)
+            if (fabs(a[i * m + k]) > fabs(a[p * m + k])) p = i;
+        if (p != k) {
+            int64_t tmp = s->perm[p];
+            s->perm[p] = s->perm[k];
+            s->perm[k] = tmp;
+            for (c = 0; c < m; c++) {
+                double v = a[p * m + c];
+                a[p * m + c] = a[k * m + c];
+                a[k * m + c] = v;
+            }
+        }
+        if (a[k * m + k] == 0.0) return 0;
+        for (i = k + 1; i < m; i++) {
+            a[i * m + k] = a[i * m + k] / a[k * m + k];
+            for (c = k + 1; c < m; c++) a[i * m + c] = a[i * m + c] - a[i * m + k] * a[k * m + c];
+        }
+    }
+    for (k = 0; k < m; k++)
+        if (a[k * m + k] == 0.0) return 0;
+    return 1;
+}
+
+/* d = J^-1 r with the factors of lu_factor */
+static void lu_solve(const LoopState *s, int64_t m, const double *r, double *y) {
+    const double *a = s->lu;
+    int64_t i, c;
+    for (i = 0; i < m; i++) y[i] = r[s->perm[i]];
+    for (i = 0; i < m; i++)
+        for (c = 0; c < i; c++) y[i] = y[i] - a[i * m + c] * y[c];
+    for (i = m - 1; i >= 0; i--) {
+        for (c = i + 1; c < m; c++) y[i] = y[i] - a[i * m + c] * y[c];
+        y[i] = y[i] / a[i * m + i];
+    }
+}
+
+/* forward-difference Jacobian at (x, r), column by column, then its factorisation */
+static int jacobian(Engine *e, int64_t index, double t) {
+    const EngineLoop *loop = &e->plan->loops[index];
+    LoopState *s = &e->loops[index];
+    int64_t m = loop->m, i, j;
+    for (j = 0; j < m; j++) {
+        double dj;
+        memcpy(s->xp, s->x, (size_t)m * sizeof *s->xp);
+        s->xp[j] = s->x[j] + PERTURBATION * (1.0 + fabs(s->x[j]));
+        dj = s->xp[j] - s->x[j];
+        if (!evaluate(e, loop, s->xp, s->rp, t)) return 0;
+        for (i = 0; i < m; i++) s->jac[i * m + j] = (s->rp[i] - s->r[i]) / dj;
+    }
+    if (!lu_factor(s, m)) {
+        e->error.code = ENGINE_SINGULAR;
+        e->error.loop = index;
+        e->error.time = t;
+        return 0;
+    }
+    s->has_lu = 1;
+    e->stats[index].jacobians++;
+    return 1;
+}
+
+static int solve_loop(Engine *e, int64_t index, double t) {
+    const EngineLoop *loop = &e->plan->loops[index];
+    LoopState *s = &e->loops[index];
+    const int64_t *unknowns = e->plan->slots + loop->unknowns;
+    int64_t m = loop->m, j, it = 0;
+    int refresh = !s->has_lu;
+    double nu;
+    for (j = 0; j < m; j++) s->x[j] = e->values[unknowns[j]];
+    if (!evaluate(e, loop, s->x, s->r, t)) return 0;
+    nu = residual_norm(s->r, s->x, m);
+    while (!(nu <= loop->tolerance)) {
+        double nu_new, *swap;
+        if (it == loop->max_iterations) {
+            e->error.code = ENGINE_NO_CONVERGENCE;
+            e->error.loop = index;
+            e->error.time = t;
+            e->error.residual = nu;
+            e->error.iterations = it;
+            return 0;
+        }
+        if (refresh) {
+            if (!jacobian(e, index, t)) return 0;
+            refresh = 0;
+        }
+        lu_solve(s, m, s->r, s->d);
+        for (j = 0; j < m; j++) s->x[j] = s->x[j] - s->d[j];
+        if (!evaluate(e, loop, s->x, s->r_new, t)) return 0;
+        nu_new = residual_norm(s->r_new, s->x, m);
+        it++;
+        if (nu_new > STALL_RATIO * nu) refresh = 1;
+        swap = s->r;
+        s->r = s->r_new;
+        s->r_new = swap;
+        nu = nu_new;
+    }
+    e->stats[index].newton_iterations += it;
+    if (it > e->stats[index].max_iterations_per_point) e->stats[index].max_iterations_per_point = it;
+    return 1;
+}
+
+/* ------------------------------------------------------------------ life cycle */
+
+EXPORT void engine_free(Engine *e) {
+    int64_t k;
+    if (!e) return;
+    if (e->loops)
+        for (k = 0; k < e->plan->n_loops; k++) {
+            LoopState *s = &e->loops[k];
+            free(s->lu); free(s->perm); free(s->x); free(s->r); free(s->r_new);
+            free(s->xp); free(s->rp); free(s->d); free(s->jac);
+        }
+    free(e->loops);
+    free(e->buffer);
+    free(e);
+}
+
+/* A new run of plan: values (n_slots doubles, set to the initial values by the caller) is
+ * updated in place; stats (n_loops entries) receives the loop statistics. NULL: no memory. */
+EXPORT Engine *engine_new(const EnginePlan *plan, double *values, EngineLoopStats *stats) {
+    Engine *e = calloc(1, sizeof *e);
+    int64_t k, longest = 1, total = plan->n_point;
+    if (!e) return NULL;
+    e->plan = plan;
+    e->values = values;
+    e->stats = stats;
+    for (k = 0; k < plan->n_loops; k++) total += plan->loops[k].n_ops;
+    for (k = 0; k < total; k++)
+        if (plan->ops[k].kind != OP_LOOP && plan->ops[k].count > longest) longest = plan->ops[k].count;
+    e->buffer = malloc((size_t)longest * sizeof *e->buffer);
+    e->loops = calloc((size_t)(plan->n_loops ? plan->n_loops : 1), sizeof *e->loops);
+    if (!e->buffer || !e->loops) goto fail;
+    for (k = 0; k < plan->n_loops; k++) {
+        LoopState *s = &e->loops[k];
+        size_t m = (size_t)plan->loops[k].m;
+        s->lu = malloc(m * m * sizeof *s->lu);
+        s->jac = malloc(m * m * sizeof *s->jac);
+        s->perm = malloc(m * sizeof *s->perm);
+        s->x = malloc(m * sizeof *s->x);
+        s->r = malloc(m * sizeof *s->r);
+        s->r_new = malloc(m * sizeof *s->r_new);
+        s->xp = malloc(m * sizeof *s->xp);
+        s->rp = malloc(m * sizeof *s->rp);
+        s->d = malloc(m * sizeof *s->d);
+        if (!s->lu || !s->jac || !s->perm || !s->x || !s->r || !s->r_new || !s->xp || !s->rp || !s->d)
+            goto fail;
+        memset(&stats[k], 0, sizeof stats[k]);
+    }
+    return e;
+fail:
+    engine_free(e);
+    return NULL;
+}
+
+/* Compute communication points next .. until-1: each point's ops, its record row
+ * (record[k * n_record + j]), then, unless it is the last point n_steps, every FMU's step.
+ * Returns ENGINE_OK or the error code (details in engine_error); the number of completed
+ * rows is engine_rows. */
+EXPORT int64_t engine_advance(Engine *e, int64_t until, double *record) {
+    const EnginePlan *p = e->plan;
+    int64_t k, i, j;
+    if (e->error.code != ENGINE_OK) return e->error.code;
+    if (until > p->n_steps + 1) until = p->n_steps + 1;
+    for (k = e->next; k < until; k++) {
+        double t = p->start + (double)k * p->step;
+        double *row = record + k * p->n_record;
+        for (i = 0; i < p->n_point; i++) {
+            const EngineOp *op = &p->ops[i];
+            int ok = op->kind == OP_LOOP ? solve_loop(e, op->offset, t) : run_call(e, op, t);
+            if (!ok) return e->error.code;
+        }
+        for (j = 0; j < p->n_record; j++) row[j] = e->values[p->record[j]];
+        e->next = k + 1;
+        if (k == p->n_steps) break;
+        for (i = 0; i < p->n_do_step; i++) {
+            const EngineInstance *inst = &p->instances[p->do_step[i]];
+            fmi2Status status = inst->do_step(inst->component, t, p->step, fmi2True);
+            if (status > fmi2Warning) {
+                e->error.code = ENGINE_FMU_ERROR;
+                e->error.instance = p->do_step[i];
+                e->error.function = 2;
+                e->error.status = status;
+                e->error.time = t;
+                return e->error.code;
+            }
+        }
+    }
+    return ENGINE_OK;
+}
+
+EXPORT int64_t engine_rows(const Engine *e) { return e->next; }
+
+EXPORT void engine_error(const Engine *e, EngineError *out) { *out = e->error; }
