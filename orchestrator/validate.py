@@ -17,6 +17,7 @@ True
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 import sys
@@ -100,8 +101,12 @@ class Instance:
         self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
         addLoggerProxy(byref(self._callbacks))
-        self.slave = FMU2Slave(guid=fmu.description.guid, unzipDirectory=fmu.unzip_dir,
-                               modelIdentifier=fmu.name, instanceName=name)
+        cwd = os.getcwd()
+        try:
+            self.slave = FMU2Slave(guid=fmu.description.guid, unzipDirectory=fmu.unzip_dir,
+                                   modelIdentifier=fmu.name, instanceName=name)
+        finally:  # fmpy leaves the library folder as working directory when loading fails
+            os.chdir(cwd)
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=False)
 
     def _log(self, env, instance, status, category, message):
@@ -273,11 +278,12 @@ def check_fmu_state(path, n: int = 400, split: int = 150) -> Outcome:
         signals = input_signals(fmu, n, H, 4)
         inst = fmu.instance("original")
         record(inst, signals, H, 0, split)
+        t_split = inst.time  # the accumulated time, as the FMU has it
         state = inst.slave.getFMUstate()
         blob = inst.slave.serializeFMUstate(state)
         reference = record(inst, signals, H, split, n)
         inst.slave.setFMUstate(state)
-        inst.time = split * H
+        inst.time = t_split
         restored = record(inst, signals, H, split, n)
         inst.slave.freeFMUstate(state)
         inst.close()
@@ -285,7 +291,7 @@ def check_fmu_state(path, n: int = 400, split: int = 150) -> Outcome:
         state = fresh.slave.deSerializeFMUstate(blob)
         fresh.slave.setFMUstate(state)
         fresh.slave.freeFMUstate(state)
-        fresh.time = split * H
+        fresh.time = t_split
         deserialised = record(fresh, signals, H, split, n)
         fresh.close()
     ok_set = np.array_equal(reference, restored)
@@ -509,6 +515,16 @@ def mass_convergence(path, name: str, w: float, h: float = H, levels: int = 3) -
                    + ", ".join(f"{q:.3f}" for q in orders), {"errors": errors, "orders": orders})
 
 
+def check_no_derivatives(path, name: str, h: float = H) -> Outcome:
+    """Without input derivatives: the 1 % / 1 deg acceptance, and at every frequency that
+    misses it (the backward-difference mass term) a first-order convergence in h."""
+    outcome = check_impedance(path, name, False, h)
+    convergence = [mass_convergence(path, name, w, h) for w in outcome.data["misses"]]
+    ok = all(c.passed for c in convergence)
+    detail = outcome.detail + "".join(f"; {c.detail}" for c in convergence)
+    return Outcome(ok, detail, {**outcome.data, "convergence": convergence})
+
+
 def tustin_reference(name: str, v: np.ndarray, h: float, dv: np.ndarray | None = None,
                      parameters: dict | None = None) -> np.ndarray:
     """Force samples of the documented scheme, computed independently with scipy.
@@ -645,10 +661,10 @@ def input_energy(path, seed: int, n: int = 4000, h: float = H, scale: float = 0.
 def check_passivity(path, name: str, seeds=(0, 1, 2, 3, 4), h: float = H) -> Outcome:
     """Discrete passivity: input energy never negative (random inputs), and the discrete
     model's min Re Z_d >= the continuous delta_e within 1e-9."""
-    worst = math.inf
+    worst = math.inf  # smallest E_k after the first point (E_0 = 0: the tool starts at rest)
     for seed in seeds:
         energy, scale = input_energy(path, seed, h=h)
-        worst = min(worst, float(np.min(energy + 1e-12 * scale)))
+        worst = min(worst, float(np.min(energy[1:] + 1e-12 * scale[1:])))
     delta = continuous_delta(name)
     dmin, where = discrete_min_real(name, h)
     ok = worst >= 0.0 and dmin >= delta - 1e-9
@@ -828,8 +844,7 @@ def behaviour_checks(name: str, fmus: dict) -> list:
         checks = [("impedance, input derivatives", lambda: check_impedance(path, name, True)),
                   ("Tustin reference", lambda: check_tustin_reference(path, name)),
                   ("discrete passivity", lambda: check_passivity(path, name))]
-        if name == "SpringDamper":  # no mass term: derivatives are not needed
-            checks.insert(1, ("impedance, no derivatives", lambda: check_impedance(path, name, False)))
+        checks.insert(1, ("impedance, no derivatives", lambda: check_no_derivatives(path, name)))
         return checks
     if name in ("ScatteringLeft", "ScatteringRight"):
         checks = [("wave mode", lambda: check_wave_mode(path))]
@@ -851,10 +866,13 @@ class Row:
 
 
 def _run(component: str, label: str, thunk) -> Row:
+    cwd = os.getcwd()
     try:
         outcome = thunk()
     except Exception as exc:  # a broken FMU is a failed row, never a traceback
         return Row(component, label, False, f"{type(exc).__name__}: {exc}")
+    finally:
+        os.chdir(cwd)
     return Row(component, label, bool(outcome.passed), outcome.detail)
 
 

@@ -1,0 +1,126 @@
+"""What importers expect of every FMU (issue 2, point 5), for all nine components.
+
+Each test calls the shared check of ``orchestrator.validate`` (the same as ``telecosim
+validate``) and adds its own assertions. Inputs are deterministic multisines per input.
+"""
+
+import math
+import zipfile
+
+import numpy as np
+import pytest
+
+from orchestrator import validate as V
+from orchestrator.spec import component_names, load_spec
+
+NAMES = component_names()
+
+
+def test_all_nine_components_are_covered():
+    assert len(NAMES) == 9
+    assert set(V.BAD_PARAMETERS) == set(NAMES)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validation(fmus, name):
+    outcome = V.check_fmpy_validation(fmus[name])
+    assert outcome.passed, outcome.detail
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmu_layout(fmus, name):
+    """binaries/linux64, sources/ (rebuildable) and modelDescription.xml; capabilities declared."""
+    with zipfile.ZipFile(fmus[name]) as archive:
+        files = set(archive.namelist())
+        xml = archive.read("modelDescription.xml").decode()
+    assert {"modelDescription.xml", f"binaries/linux64/{name}.so", "sources/build.sh",
+            "sources/model.c", "sources/runtime.c"} <= files
+    for capability in ("canGetAndSetFMUstate", "canSerializeFMUstate"):
+        assert f'{capability}="true"' in xml
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_standalone_simulation(fmus, name):
+    outcome = V.check_standalone(fmus[name])
+    assert outcome.passed, outcome.detail
+    result = outcome.data["result"]
+    assert result["time"][-1] == pytest.approx(0.2)
+    outputs = [v.name for v in load_spec(name).of("output") if v.type == "Real"]
+    assert set(outputs) <= set(result.dtype.names)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_two_instances_do_not_interfere(fmus, name):
+    outcome = V.check_two_instances(fmus[name])
+    assert outcome.passed, outcome.detail
+
+
+def test_instances_with_different_parameters(fmus):
+    """Two instances with different parameters in one process keep their own values."""
+    with V.Fmu(fmus["SpringDamper"]) as fmu:
+        soft, stiff = fmu.instance("soft", {"k": 10.0, "b": 1.0}), fmu.instance("stiff", {"k": 1e4, "b": 50.0})
+        for inst in (soft, stiff):
+            inst.set(xdot_s=0.1)
+        assert soft.get("f_e")[0] == pytest.approx(0.1)
+        assert stiff.get("f_e")[0] == pytest.approx(5.0)
+        soft.close()
+        stiff.close()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_reset_returns_to_the_start(fmus, name):
+    outcome = V.check_reset(fmus[name])
+    assert outcome.passed, outcome.detail
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmu_state_reproduces_the_run(fmus, name):
+    """Get/set and serialise/deserialise restore everything (delay buffers included)."""
+    outcome = V.check_fmu_state(fmus[name])
+    assert outcome.passed, outcome.detail
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_state_restore_after_long_run(fmus, name):
+    """Restoring an early state after the internal buffers have grown (and been trimmed)
+    still reproduces the continuation bit for bit."""
+    outcome = V.check_fmu_state(fmus[name], n=3000, split=200)
+    assert outcome.passed, outcome.detail
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_bad_parameters_and_inputs(fmus, name):
+    """Every listed bad parameter and every NaN/inf input: fmi2Error and a message naming it."""
+    outcome = V.check_bad_parameters(fmus[name])
+    assert outcome.passed, outcome.detail
+    inputs = [v for v in load_spec(name).of("input") if v.type == "Real"]
+    assert outcome.data["checked"] == len(V.BAD_PARAMETERS[name]) + 3 * len(inputs)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_error_state_needs_reset(fmus, name):
+    """After a refused parameter the instance stays refused until fmi2Reset, then works."""
+    from fmpy.fmi1 import FMICallException
+
+    parameters, _ = next(iter(V.BAD_PARAMETERS[name].values()))
+    with V.Fmu(fmus[name]) as fmu:
+        inst = fmu.instance(initialize=False)
+        with pytest.raises(FMICallException):
+            inst.initialize(parameters)
+        with pytest.raises(FMICallException):
+            inst.step(1e-3)
+        inst.reset()
+        inst.initialize()
+        inst.step(1e-3)
+        values = inst.get(*[n for n in fmu.names("output") if fmu.variables[n].type == "Real"])
+        assert all(math.isfinite(v) for v in values)
+        inst.close()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_default_inputs_give_finite_outputs(fmus, name):
+    with V.Fmu(fmus[name]) as fmu:
+        inst = fmu.instance()
+        rows = V.record(inst, V.input_signals(fmu, 500, 1e-3, seed=9), 1e-3)
+        inst.close()
+    assert np.all(np.isfinite(rows))
