@@ -27,9 +27,10 @@ import numpy as np
 
 from ..master import Trace
 from ..plan import FMUError, Get, LoopError, Plan, SolveLoop
+from ..build import BuildError
 from .library import build_engine, load_engine
 
-__all__ = ["run_plan", "build_engine"]
+__all__ = ["run_plan", "run", "available", "build_engine"]
 
 OP_GET, OP_SET, OP_LOOP = 0, 1, 2
 ENGINE_OK, ENGINE_FMU_ERROR, ENGINE_NO_CONVERGENCE, ENGINE_SINGULAR = 0, 1, 2, 3
@@ -227,3 +228,21 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
                    "max_iterations_per_point": s.max_iterations_per_point}
                   for op, s in zip(tables.loop_ops, stats)]
     return Trace(plan.times()[:done], out[:done], wall, error, {"loops": loop_stats})
+
+
+run = run_plan  # the name orchestrator.simulate.engine_runner looks for
+
+
+def available() -> bool:
+    """True when the engine library is built or can be built now (a C compiler is present).
+
+    When it cannot, a :class:`RuntimeWarning` says why (the Python master is then used).
+    """
+    import warnings
+
+    try:
+        build_engine()
+    except (BuildError, OSError) as exc:
+        warnings.warn(f"the compiled master is not available: {exc}", RuntimeWarning, stacklevel=2)
+        return False
+    return True

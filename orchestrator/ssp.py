@@ -1,0 +1,476 @@
+"""System Structure and Parameterization (SSP 1.0) interchange of a system config.
+
+:func:`export_ssp` writes a system config as an SSP package (``.ssp``, a zip archive):
+
+- ``SystemStructure.ssd``: one ``System`` with a ``Component`` per instance
+  (``type="application/x-fmu-sharedlibrary"``, ``source="resources/<Name>.fmu"``), its
+  connectors (inputs, outputs and parameters, typed, with units), the connections, and a
+  ``ParameterBinding`` per instance that the config gives values for;
+- ``resources/<Name>.fmu``: every FMU used (once, however many instances use it);
+- ``resources/<instance>.ssv``: the parameter values of an instance (or, with
+  ``inline=True``, the same ``ParameterSet`` inline in the SSD).
+
+SSP 1.0 has no place for the communication step or the master settings, so the
+``DefaultExperiment`` carries an annotation of type ``org.telecosim.config`` holding the step and
+every config key SSP cannot express (``[simulation]`` options, ``[record]``, ``[output]``, ...) as
+TOML. Other tools ignore it; :func:`import_ssp` restores it, so a config survives the round trip.
+
+:func:`import_ssp` reads an SSD (an ``.ssp`` package, or a ``.ssd`` file next to its FMUs) with FMI
+2.0 co-simulation components into a config dict: components (an FMU built from
+``components/<Name>`` whose GUID matches the current spec becomes ``fmu = "<Name>"``, any other
+FMU a path), inline or ``.ssv`` parameter values, connections, start and stop, and the step (from
+the annotation, else ``step=``, else the FMUs' default experiments). What a flat telecosim config
+cannot express (nested systems, signal dictionaries, parameter mappings, connections with unit or
+linear transformations, system-level connectors) is reported as a :class:`ConfigError`.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tomllib
+import zipfile
+from pathlib import Path, PurePosixPath
+
+import tomlkit
+from lxml import etree
+
+from .config import ConfigError
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+TELECOSIM_NS = "urn:telecosim:ssp:1"
+ANNOTATION = "org.telecosim.config"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+SSD_NAME = "SystemStructure.ssd"
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+SSP_TYPES = ("Real", "Integer", "Boolean", "String")
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _text(value) -> str:
+    """A parameter value as XML schema text (doubles with repr: exact round trip)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+# ---------------------------------------------------------------- export
+
+def _parameter_set(name: str, component, root_tag: str) -> etree._Element:
+    pset = etree.Element(root_tag, nsmap={"ssv": NS["ssv"]}, version="1.0", name=name)
+    params = etree.SubElement(pset, _q("ssv", "Parameters"))
+    for pname, value in component.values.items():
+        port = component.interface.ports[pname]
+        param = etree.SubElement(params, _q("ssv", "Parameter"), name=pname)
+        etree.SubElement(param, _q("ssv", port.type), value=_text(value))
+    return pset
+
+
+def _connector(parent, port, units: dict) -> None:
+    kind = {"input": "input", "output": "output", "parameter": "parameter"}[port.causality]
+    connector = etree.SubElement(parent, _q("ssd", "Connector"), name=port.name, kind=kind)
+    attrs = {"unit": port.unit} if port.unit and port.type == "Real" and port.unit in units else {}
+    etree.SubElement(connector, _q("ssc", port.type), **attrs)
+
+
+def _units_of(path: Path) -> dict:
+    """``{unit name: BaseUnit attributes}`` declared in an FMU's modelDescription.xml."""
+    from fmpy import read_model_description
+
+    units = {}
+    for unit in read_model_description(str(path)).unitDefinitions:
+        base = unit.baseUnit
+        attrs = {}
+        if base is not None:
+            attrs = {k: str(getattr(base, k)) for k in BASE_UNITS if getattr(base, k)}
+            if base.factor != 1.0:
+                attrs["factor"] = repr(float(base.factor))
+            if base.offset != 0.0:
+                attrs["offset"] = repr(float(base.offset))
+        units[unit.name] = attrs
+    return units
+
+
+def _extra(data: dict) -> dict:
+    """The config keys SSP does not express (kept in the annotation)."""
+    extra = {k: v for k, v in data.items() if k not in ("components", "connections", "simulation")}
+    simulation = {k: v for k, v in data.get("simulation", {}).items()
+                  if k not in ("start", "stop", "step")}
+    return {"simulation": simulation, **extra} if simulation else extra
+
+
+def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
+    """Write a system config as an SSP 1.0 package.
+
+    Parameters
+    ----------
+    config : str or Path
+        The system config (TOML); it is validated first (:func:`orchestrator.system.load_system`).
+    target : str or Path
+        The ``.ssp`` file to write (replaced when it exists).
+    overrides : iterable of str
+        ``DOTTED.PATH=VALUE`` overrides, applied before the export.
+    inline : bool
+        Put the parameter values inline in the SSD instead of one ``.ssv`` file per instance.
+
+    Returns
+    -------
+    Path
+        ``target``.
+
+    Raises
+    ------
+    ConfigError
+        For a config mistake (see :mod:`orchestrator.system`).
+    BuildError
+        When a component's FMU needs a rebuild that fails.
+    """
+    from .build import build_component
+    from .system import load_system
+
+    system = load_system(config, overrides)
+    target = Path(target)
+    resources, by_path = {}, {}  # archive name -> file; resolved FMU path -> archive name
+    for comp in system.components.values():
+        path = build_component(comp.builtin).fmu if comp.builtin else comp.path
+        key = Path(path).resolve()
+        if key not in by_path:
+            name, n = key.name, 1
+            while f"resources/{name}" in resources:
+                n += 1
+                name = f"{key.stem}_{n}.fmu"
+            by_path[key] = f"resources/{name}"
+            resources[by_path[key]] = key
+    units = {}
+    for path in resources.values():
+        units.update(_units_of(path))
+
+    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={k: NS[k] for k in ("ssd", "ssc")},
+                         version="1.0", name=Path(config).stem, generationTool="telecosim")
+    ssd_system = etree.SubElement(root, _q("ssd", "System"), name=Path(config).stem)
+    elements = etree.SubElement(ssd_system, _q("ssd", "Elements"))
+    ssv_files = {}
+    used_units = set()
+    for comp in system.components.values():
+        source = by_path[Path(build_component(comp.builtin).fmu if comp.builtin else comp.path).resolve()]
+        element = etree.SubElement(elements, _q("ssd", "Component"), name=comp.name, type=FMU_TYPE,
+                                   source=source)
+        connectors = etree.SubElement(element, _q("ssd", "Connectors"))
+        for causality in ("input", "output", "parameter"):
+            for port in comp.interface.of(causality):
+                if port.type in SSP_TYPES:
+                    _connector(connectors, port, units)
+                    if port.unit and port.type == "Real" and port.unit in units:
+                        used_units.add(port.unit)
+        if comp.values:
+            bindings = etree.SubElement(element, _q("ssd", "ParameterBindings"))
+            if inline:
+                binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
+                holder = etree.SubElement(binding, _q("ssd", "ParameterValues"))
+                holder.append(_parameter_set(comp.name, comp, _q("ssv", "ParameterSet")))
+            else:
+                name = f"resources/{comp.name}.ssv"
+                etree.SubElement(bindings, _q("ssd", "ParameterBinding"), source=name)
+                ssv_files[name] = _parameter_set(comp.name, comp, _q("ssv", "ParameterSet"))
+    if system.connections:
+        connections = etree.SubElement(ssd_system, _q("ssd", "Connections"))
+        for c in system.connections:
+            etree.SubElement(connections, _q("ssd", "Connection"), startElement=c.source[0],
+                             startConnector=c.source[1], endElement=c.target[0], endConnector=c.target[1])
+    if used_units:
+        units_element = etree.SubElement(root, _q("ssd", "Units"))
+        for name in sorted(used_units):
+            unit = etree.SubElement(units_element, _q("ssc", "Unit"), name=name)
+            etree.SubElement(unit, _q("ssc", "BaseUnit"), **units[name])
+    experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"),
+                                  startTime=repr(float(system.start)), stopTime=repr(float(system.stop)))
+    annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
+    annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type=ANNOTATION)
+    extra = etree.SubElement(annotation, f"{{{TELECOSIM_NS}}}Config", nsmap={"telecosim": TELECOSIM_NS},
+                             step=repr(float(system.step)))
+    extra.text = etree.CDATA(tomlkit.dumps(_extra(system.doc.data)))
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    partial = target.with_name(target.name + ".part")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr(SSD_NAME, _xml(root))
+        for name, pset in sorted(ssv_files.items()):
+            archive.writestr(name, _xml(pset))
+        for name, path in sorted(resources.items()):
+            archive.write(path, name)
+    partial.replace(target)
+    return target
+
+
+def _xml(root) -> bytes:
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+# ---------------------------------------------------------------- import
+
+class _Source:
+    """Files of an SSP package (zip) or of the folder holding a ``.ssd`` file."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.zip = zipfile.ZipFile(path) if path.suffix.lower() == ".ssp" else None
+        self.base = PurePosixPath("") if self.zip else path.parent
+
+    def ssd_name(self) -> str:
+        return SSD_NAME if self.zip else self.path.name
+
+    def exists(self, name: str) -> bool:
+        if self.zip:
+            return name in self.zip.namelist()
+        return (Path(self.base) / name).is_file()
+
+    def read(self, name: str) -> bytes:
+        if self.zip:
+            return self.zip.read(name)
+        return (Path(self.base) / name).read_bytes()
+
+    def close(self):
+        if self.zip:
+            self.zip.close()
+
+
+def _error(source: _Source, name: str, element, message: str, fix: str | None = None) -> ConfigError:
+    where = source.path if name == source.ssd_name() and not source.zip else f"{source.path}!{name}"
+    line = element.sourceline if element is not None else None
+    return ConfigError(message, where, None, line, fix)
+
+
+def _parse(source: _Source, name: str, schema: str):
+    from fmpy.ssp.ssd import validate_tree
+
+    if not source.exists(name):
+        raise ConfigError(f"{name} is missing.", source.path, fix="give an SSP package with a "
+                          f"{SSD_NAME}, or the path of a .ssd file.")
+    try:
+        root = etree.parse(io.BytesIO(source.read(name))).getroot()
+    except etree.XMLSyntaxError as exc:
+        raise _error(source, name, None, f"{name} is not valid XML: {exc}.") from None
+    try:
+        validate_tree(root, schema)
+    except Exception as exc:  # fmpy raises a plain Exception listing the schema errors
+        raise _error(source, name, None, f"{name} does not follow the SSP 1.0 schema: {exc}",
+                     "export it again from the tool that wrote it, as SSP 1.0.") from None
+    return root
+
+
+def _parameters(source: _Source, binding, name: str, element) -> list:
+    """The ``(name, value)`` pairs of one ParameterBinding (inline or a ``.ssv`` file)."""
+    if binding.find("ssd:ParameterMapping", NS) is not None:
+        raise _error(source, name, binding, "parameter mappings (.ssm) are not supported.",
+                     "bind the parameters by their FMU names, without a mapping.")
+    sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
+    src = binding.get("source")
+    if src is not None:
+        if binding.get("sourceBase", "SSD") != "SSD":
+            raise _error(source, name, binding, "parameter files relative to the component are not "
+                         "supported.", 'use sourceBase="SSD".')
+        sets.append((src, _parse(source, str(PurePosixPath(src)), "SystemStructureParameterValues.xsd")))
+    pairs = []
+    for item in sets:
+        where, pset = item if isinstance(item, tuple) else (name, item)
+        for param in pset.findall("ssv:Parameters/ssv:Parameter", NS):
+            for vtype in SSP_TYPES:
+                value = param.find(f"ssv:{vtype}", NS)
+                if value is not None:
+                    pairs.append((param.get("name"), _value(vtype, value.get("value"))))
+                    break
+            else:
+                raise _error(source, where, param, f"parameter {param.get('name')!r} has a type "
+                             "telecosim cannot set (Enumeration or Binary).",
+                             "give it as Real, Integer, Boolean or String.")
+    return pairs
+
+
+def _value(vtype: str, text: str):
+    if vtype == "Real":
+        return float(text)
+    if vtype == "Integer":
+        return int(text)
+    if vtype == "Boolean":
+        return text.strip() in ("true", "1")
+    return text
+
+
+def _fmu_reference(source: _Source, name: str, element, fmu_dir: Path | None, config_dir: Path):
+    """The config's ``fmu`` value for a component's FMU (extracting it when needed), and the
+    FMU's default step size (None when it declares none)."""
+    from fmpy import read_model_description
+
+    from .spec import component_names, load_spec
+
+    src = element.get("source")
+    if element.get("type", FMU_TYPE) != FMU_TYPE or not src:
+        raise _error(source, name, element, f"component {element.get('name')!r} is not an FMU "
+                     f"(type {element.get('type')!r}).", "use FMI 2.0 co-simulation FMUs only.")
+    member = str(PurePosixPath(src))
+    if not source.exists(member):
+        raise _error(source, name, element, f"the FMU {src!r} of component {element.get('name')!r} "
+                     "is missing.", "add it to the package (resources/).")
+    data = source.read(member)
+    try:
+        description = read_model_description(io.BytesIO(data))
+    except Exception as exc:  # a corrupt archive or XML
+        raise _error(source, name, element, f"cannot read {src!r} as an FMU: {exc}.") from None
+    if description.fmiVersion != "2.0" or description.coSimulation is None:
+        raise _error(source, name, element, f"{src!r} is not an FMI 2.0 co-simulation FMU "
+                     f"(FMI {description.fmiVersion}).", "export it as FMI 2.0 co-simulation.")
+    experiment = description.defaultExperiment
+    default_step = experiment.stepSize if experiment is not None and experiment.stepSize else None
+    model = description.coSimulation.modelIdentifier
+    if model in component_names() and load_spec(model).guid == description.guid:
+        return model, default_step
+    if source.zip is None:
+        return os.path.relpath(Path(source.base) / member, config_dir), default_step
+    if fmu_dir is None:
+        raise _error(source, name, element, f"{src!r} is not a telecosim component: it must be "
+                     "extracted next to the config.", "give the config file to write (import-ssp -o).")
+    fmu_dir.mkdir(parents=True, exist_ok=True)
+    path = fmu_dir / PurePosixPath(src).name
+    path.write_bytes(data)
+    return os.path.relpath(path, config_dir), default_step
+
+
+def import_ssp(path, *, step: float | None = None, config_path=None) -> dict:
+    """Read an SSD with FMI 2.0 co-simulation components into a system config.
+
+    Parameters
+    ----------
+    path : str or Path
+        An ``.ssp`` package or a ``.ssd`` file (its FMUs relative to it).
+    step : float, optional
+        Communication step; by default the one the telecosim annotation holds, else the smallest
+        ``DefaultExperiment`` step size of the FMUs.
+    config_path : str or Path, optional
+        Where the config will be written: FMU paths are made relative to its folder, and FMUs
+        that are not telecosim components are extracted to ``<config stem>_fmus/`` beside it.
+
+    Returns
+    -------
+    dict
+        The config (``simulation``, ``connections``, ``components`` and any keys the annotation
+        restores), ready for :func:`write_config` or :func:`orchestrator.simulate.simulate`.
+
+    Raises
+    ------
+    ConfigError
+        When the SSD cannot be read or uses what a flat telecosim config cannot express.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("file not found.", path, fix="give an .ssp package or a .ssd file.")
+    config_dir = Path(config_path).parent if config_path else Path.cwd()
+    fmu_dir = config_dir / f"{Path(config_path).stem}_fmus" if config_path else None
+    try:
+        source = _Source(path)
+    except zipfile.BadZipFile:
+        raise ConfigError("is not an SSP package (not a zip archive).", path,
+                          fix="give an .ssp file, or the SystemStructure.ssd itself.") from None
+    try:
+        return _read(source, step, fmu_dir, config_dir)
+    finally:
+        source.close()
+
+
+def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
+    name = source.ssd_name()
+    root = _parse(source, name, "SystemStructureDescription.xsd")
+    system = root.find("ssd:System", NS)
+    for tag, what in (("ssd:Elements/ssd:System", "nested systems"),
+                      ("ssd:Elements/ssd:SignalDictionaryReference", "signal dictionaries"),
+                      ("ssd:SignalDictionaries", "signal dictionaries")):
+        found = system.find(tag, NS)
+        if found is not None:
+            raise _error(source, name, found, f"{what} are not supported.",
+                         "flatten the system into one level of FMU components.")
+    components, defaults = {}, []
+    for element in system.findall("ssd:Elements/ssd:Component", NS):
+        instance = element.get("name")
+        fmu, default_step = _fmu_reference(source, name, element, fmu_dir, config_dir)
+        body = {"fmu": fmu}
+        for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            prefix = binding.get("prefix", "")
+            for pname, value in _parameters(source, binding, name, element):
+                body[pname[len(prefix):] if prefix and pname.startswith(prefix) else pname] = value
+        components[instance] = body
+        defaults.append(default_step)
+    for binding in system.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        prefix = binding.get("prefix", "")
+        for pname, value in _parameters(source, binding, name, binding):
+            full = pname[len(prefix):] if prefix and pname.startswith(prefix) else pname
+            instance, _, variable = full.partition(".")
+            if instance not in components or not variable:
+                raise _error(source, name, binding, f"system parameter {pname!r} names no component's "
+                             "variable.", "name system-level parameters <component>.<variable>.")
+            components[instance][variable] = value
+    connections = []
+    for c in system.findall("ssd:Connections/ssd:Connection", NS):
+        if c.get("startElement") is None or c.get("endElement") is None:
+            raise _error(source, name, c, "connections to the system's own connectors are not "
+                         "supported.", "connect component connectors only.")
+        if len(c):
+            raise _error(source, name, c, "connections with transformations are not supported.",
+                         "connect the signals directly.")
+        connections.append(f"{c.get('startElement')}.{c.get('startConnector')} -> "
+                           f"{c.get('endElement')}.{c.get('endConnector')}")
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    extra = {}
+    annotated_step = None
+    if experiment is not None:
+        for note in experiment.findall(f"ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']", NS):
+            config = note.find(f"{{{TELECOSIM_NS}}}Config")
+            if config is not None:
+                annotated_step = float(config.get("step"))
+                extra = tomllib.loads(config.text or "")
+    simulation = {}
+    if experiment is not None and experiment.get("startTime") is not None:
+        simulation["start"] = float(experiment.get("startTime"))
+    if experiment is not None and experiment.get("stopTime") is not None:
+        simulation["stop"] = float(experiment.get("stopTime"))
+    simulation.update(extra.pop("simulation", {}))
+    chosen = step if step is not None else annotated_step
+    if chosen is None:
+        known = [s for s in defaults if s]
+        if not known:
+            raise ConfigError("the SSD gives no communication step (no telecosim annotation, no "
+                              "FMU default experiment step size).", source.path,
+                              fix="give one: telecosim import-ssp ... --step 0.001.")
+        chosen = min(known)
+    simulation["step"] = float(chosen)
+    return {"simulation": simulation, "connections": connections, "components": components, **extra}
+
+
+def write_config(data: dict, path) -> Path:
+    """Write a config dict as TOML: connections first (a top-level array), then the tables."""
+    doc = tomlkit.document()
+    doc.add(tomlkit.comment("Imported from an SSP package by telecosim import-ssp."))
+    connections = tomlkit.array()
+    connections.extend(data.get("connections", []))
+    connections.multiline(True)
+    doc.add("connections", connections)
+    for key, value in data.items():
+        if key == "connections":
+            continue
+        if key == "components":
+            table = tomlkit.table(is_super_table=True)
+            for instance, body in value.items():
+                table.add(instance, body)
+            doc.add(key, table)
+        else:
+            doc.add(key, value)
+    path = Path(path)
+    path.write_text(tomlkit.dumps(doc), encoding="utf-8")
+    return path

@@ -1,0 +1,55 @@
+"""The ``telecosim export-ssp`` and ``telecosim import-ssp`` commands (see :mod:`orchestrator.ssp`)."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import click
+
+from .cli import user_errors
+
+
+@click.command("export-ssp")
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("-o", "--out", "target", type=click.Path(dir_okay=False),
+              help="The .ssp file to write (default: the config's name with .ssp, here).")
+@click.option("--set", "overrides", multiple=True, metavar="DOTTED.PATH=VALUE",
+              help="Override a config value before the export (repeatable).")
+@click.option("--inline", is_flag=True, help="Parameter values inline in the SSD instead of .ssv files.")
+@user_errors
+def export_ssp_command(config, target, overrides, inline):
+    """Export a system CONFIG as an SSP 1.0 package (SystemStructure.ssd + the FMUs)."""
+    from .ssp import export_ssp
+    from .system import ConfigWarning
+
+    target = Path(target) if target else Path(Path(config).stem + ".ssp")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConfigWarning)
+        path = export_ssp(config, target, overrides, inline=inline)
+    for warning in caught:
+        click.echo(f"warning: {warning.message}", err=True)
+    click.echo(f"wrote {path}")
+
+
+@click.command("import-ssp")
+@click.argument("package", type=click.Path(dir_okay=False))
+@click.option("-o", "--out", "target", type=click.Path(dir_okay=False),
+              help="The config to write (default: the package's name with .toml, here).")
+@click.option("--step", type=float, help="Communication step in s (default: from the package).")
+@user_errors
+def import_ssp_command(package, target, step):
+    """Import an SSD (an .ssp PACKAGE or a .ssd file) with FMI 2.0 co-simulation FMUs as a config."""
+    from .ssp import import_ssp, write_config
+    from .system import ConfigWarning, load_system
+
+    target = Path(target) if target else Path(Path(package).stem + ".toml")
+    data = import_ssp(package, step=step, config_path=target)
+    write_config(data, target)
+    with warnings.catch_warnings(record=True) as caught:  # check the result like `telecosim run`
+        warnings.simplefilter("always", ConfigWarning)
+        load_system(target)
+    for warning in caught:
+        click.echo(f"warning: {warning.message}", err=True)
+    click.echo(f"wrote {target} ({len(data['components'])} components, "
+               f"{len(data['connections'])} connections)")
