@@ -58,3 +58,8 @@ from .run_cli import demo as _demo, run as _run  # noqa: E402  (`telecosim run` 
 
 main.add_command(_run)
 main.add_command(_demo)
+
+from .ssp_cli import export_ssp_command, import_ssp_command  # noqa: E402  (`export-ssp`, `import-ssp`)
+
+main.add_command(export_ssp_command)
+main.add_command(import_ssp_command)
