@@ -205,9 +205,7 @@ class Plan:
         """Load, instantiate and initialise every FMU (raises :class:`FMUError`)."""
         from fmpy import extract, read_model_description
         from fmpy.fmi1 import FMICallException
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy.fmi1 import calloc, free
+        from fmpy.fmi2 import FMU2Slave
 
         for inst in self.instances:
             description = read_model_description(str(inst.fmu_path))
@@ -217,17 +215,10 @@ class Plan:
                                    modelIdentifier=description.coSimulation.modelIdentifier,
                                    instanceName=inst.name)
             inst.messages.clear()
-            callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(_logger(inst.messages))
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(callbacks))
-            inst._callbacks = callbacks
+            inst._callbacks = _callbacks(inst.messages)
             function = "fmi2Instantiate"
             try:
-                inst.slave.instantiate(callbacks=callbacks)
+                inst.slave.instantiate(callbacks=inst._callbacks)
                 function = "fmi2SetupExperiment"
                 inst.slave.setupExperiment(startTime=self.start)
                 function = "fmi2EnterInitializationMode"
@@ -250,17 +241,41 @@ class Plan:
                     pass
                 inst.slave.freeInstance()
                 inst.slave = None
+            _ROUTES.pop(id(inst.messages), None)
             if inst.unzip_dir is not None:
                 shutil.rmtree(inst.unzip_dir, ignore_errors=True)
                 inst.unzip_dir = None
 
 
-def _logger(messages: list):
-    """An fmpy logger that appends ``[STATUS] message`` to ``messages``."""
-    labels = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+# fmpy's native logger proxy (it formats the variadic message) keeps one target logger for the
+# whole process, so every instance shares one Python logger that routes each message by the
+# instance's componentEnvironment (the id of its message list) to that list.
+_ROUTES: dict = {}
+_LOGGER = []
+_LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
-    def log(component, instance_name, status, category, message):
-        label = labels[status] if 0 <= status < len(labels) else str(status)
-        messages.append(f"[{label}] {message.decode('utf-8', 'replace')}")
 
-    return log
+def _route(environment, instance_name, status, category, message):
+    target = _ROUTES.get(environment or 0)
+    if target is not None:
+        label = _LABELS[status] if 0 <= status < len(_LABELS) else str(status)
+        target.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+
+
+def _callbacks(messages: list):
+    """fmi2CallbackFunctions whose log messages are appended to ``messages``."""
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    if not _LOGGER:
+        _LOGGER.append(fmi2CallbackLoggerTYPE(_route))
+    _ROUTES[id(messages)] = messages
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _LOGGER[0]
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    callbacks.componentEnvironment = id(messages)
+    addLoggerProxy(byref(callbacks))
+    return callbacks

@@ -199,30 +199,3 @@ def plot(directory: Path, times, names, units, data, series) -> list:
     plt.close(fig)
     return [traces, energy]
 
-
-def estimate_impedance(times, velocity, force, frequencies, t_from: float) -> np.ndarray:
-    """``Z(jw) = F(jw) / V(jw)`` at known excitation frequencies, by least squares.
-
-    Over ``t >= t_from`` (after the transient), both signals are fitted jointly by a constant
-    and ``a_i cos(w_i t) + b_i sin(w_i t)`` for every frequency; the phasors ``a_i - j b_i`` of
-    force and velocity give ``Z``. Exact for a linear loop in steady state (the fit needs the
-    window to resolve the frequencies: at least a few periods of their smallest spacing).
-
-    Parameters
-    ----------
-    times, velocity, force : array_like
-        Samples at the communication points.
-    frequencies : array_like
-        Excitation frequencies (rad/s), distinct and > 0.
-    t_from : float
-        Start of the fitting window (s).
-    """
-    times = np.asarray(times)
-    keep = times >= t_from
-    t = times[keep]
-    w = np.asarray(frequencies, dtype=float)
-    basis = np.column_stack([np.ones_like(t)] + [f(wk * t) for wk in w for f in (np.cos, np.sin)])
-    coef, *_ = np.linalg.lstsq(basis, np.column_stack([np.asarray(velocity)[keep],
-                                                       np.asarray(force)[keep]]), rcond=None)
-    phasor = coef[1::2] - 1j * coef[2::2]
-    return phasor[:, 1] / phasor[:, 0]

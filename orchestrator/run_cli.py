@@ -96,27 +96,6 @@ def _optimised_overrides(doc) -> tuple[list, str]:
     return overrides, label
 
 
-def scattering_matrix_of(system):
-    """``M = R(theta) B`` of the system's left scattering block (from its parameter values)."""
-    import numpy as np
-
-    from .analysis.scattering import rotation, wave_variables
-
-    left = next(c for c in system.components.values() if c.builtin == "ScatteringLeft")
-    if left.value("mode") == "wave":
-        B, theta = wave_variables(left.value("b"))
-    else:
-        B = np.array([[left.value("b11"), left.value("b12")], [left.value("b21"), left.value("b22")]])
-        theta = left.value("theta")
-    return rotation(theta) @ B
-
-
-def multisine_frequencies(human) -> list:
-    """The component frequencies of the Human FMU's multisine profile (log-spaced w0..w1)."""
-    n, w0, w1 = human.value("n_sines"), human.value("w0"), human.value("w1")
-    return [w0 * (w1 / w0) ** ((i / (n - 1)) if n > 1 else 0.0) for i in range(n)]
-
-
 @click.command("demo")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=str(DEMO_OUT), show_default=True)
 @click.option("--engine", type=click.Choice(["auto", "compiled", "python"]), default="auto",
@@ -135,7 +114,7 @@ def demo(out, engine):
     from .analysis.environment import make_environment
     from .analysis.impedance import displayed_impedance
     from .config import load_document
-    from .results import estimate_impedance
+    from .transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 
     doc = load_document(EYE_CONFIG)
     overrides, label = _optimised_overrides(doc)
