@@ -758,6 +758,19 @@ def check_wave_mode(path, b: float = 7.5, seed: int = 0) -> Outcome:
 # --------------------------------------------------------------------------- teleoperator
 
 
+def lsim_samples(a, b, c, u: np.ndarray, h: float, hold: str) -> np.ndarray:
+    """Outputs y = C x of x' = A x + B u at t_k = k h from rest, by ``scipy.signal.lsim``.
+
+    ``hold`` "zoh" holds each input sample over its step, "foh" interpolates linearly.
+    """
+    u = np.asarray(u, dtype=float).reshape(len(u), -1)
+    t = np.arange(len(u)) * h
+    c = np.atleast_2d(c)
+    _, y, _ = scipy.signal.lsim((a, b, c, np.zeros((c.shape[0], u.shape[1]))), u, t,
+                                interp=(hold == "foh"))
+    return np.asarray(y).reshape(len(u), -1)
+
+
 def teleoperator_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray, h: float,
                            hold: str) -> np.ndarray:
     """x_s, xdot_s of the pd teleoperator by scipy.signal.lsim (``hold`` "zoh" or "foh")."""
@@ -767,11 +780,7 @@ def teleoperator_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.nda
     ms, kp, kd, bs = p["m_s"], p["Kp"], p["Kd"], p["b_s"]
     a = [[0, 1, 0], [-kp / ms, -(kd + bs) / ms, kp / ms], [0, 0, 0]]
     b = [[0, 0], [kd / ms, -1 / ms], [1, 0]]
-    c = [[1, 0, 0], [0, 1, 0]]
-    t = np.arange(len(xdot_cmd)) * h
-    _, y, _ = scipy.signal.lsim((a, b, c, np.zeros((2, 2))), np.column_stack([xdot_cmd, f_env]),
-                                t, interp=(hold == "foh"))
-    return y
+    return lsim_samples(a, b, [[1, 0, 0], [0, 1, 0]], np.column_stack([xdot_cmd, f_env]), h, hold)
 
 
 def teleoperator_run(path, parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray,
@@ -825,6 +834,91 @@ def check_teleoperator(path, h: float = H, n: int = 1500) -> Outcome:
                    {"errors": errors})
 
 
+# --------------------------------------------------------------------------- Human, HSI, channel
+
+
+def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
+    """HSI m_d xddot = f_h - f_m - b_d xdot against scipy lsim, inputs held (no derivatives)
+    and linear (derivatives to the next samples). Tolerance 1e-9 of the signal range: both
+    integrate the same linear system exactly."""
+    rng = np.random.default_rng(21)
+    t = np.arange(n) * h
+    f_h = 0.8 * np.sin(2 * math.pi * 2.0 * t) + 0.1 * rng.standard_normal(n)
+    f_m = 0.3 * np.cos(2 * math.pi * 5.0 * t) + 0.1 * rng.standard_normal(n)
+    m_d, b_d = 0.4, 3.0
+    a, b = [[0, 1], [0, -b_d / m_d]], [[0, 0], [1 / m_d, -1 / m_d]]
+    errors = {}
+    with Fmu(path) as fmu:
+        for hold in ("zoh", "foh"):
+            inst = fmu.instance(parameters={"m_d": m_d, "b_d": b_d})
+            got = np.empty((n, 3))
+            for k in range(n):
+                inst.set(f_h=f_h[k], f_m=f_m[k])
+                got[k] = inst.get("x_m", "xdot_m", "f_sensor")
+                if hold == "foh" and k + 1 < n:
+                    inst.derivative(f_h=(f_h[k + 1] - f_h[k]) / h, f_m=(f_m[k + 1] - f_m[k]) / h)
+                inst.step(h)
+            inst.close()
+            ref = lsim_samples(a, b, [[1, 0], [0, 1]], np.column_stack([f_h, f_m]), h, hold)
+            errors[hold] = float(max(np.max(np.abs(got[:, i] - ref[:, i])) / np.ptp(ref[:, i])
+                                     for i in range(2)))
+            errors[hold + " f_sensor"] = float(np.max(np.abs(got[:, 2] - f_h)))
+    ok = all(e <= 1e-9 for e in errors.values())
+    return Outcome(ok, ", ".join(f"{k}: {v:.1e}" for k, v in errors.items()) + " (limit 1e-9)",
+                   {"errors": errors})
+
+
+def check_human(path, h: float = H, n: int = 1000) -> Outcome:
+    """Human with a sine profile: x_d = A sin(w t) and f_h = K_h (x_d - x_m) + B_h (xdot_d -
+    xdot_m) at each point for arbitrary x_m, xdot_m (1e-12 relative: a closed form evaluated
+    twice)."""
+    rng = np.random.default_rng(22)
+    p = {"profile": "sine", "amplitude": 0.02, "frequency": 5.0, "K_h": 800.0, "B_h": 40.0,
+         "m_h": 0.0, "offset": 0.0, "t_start": 0.0}
+    x_m, xdot_m = 0.01 * rng.standard_normal(n), 0.1 * rng.standard_normal(n)
+    with Fmu(path) as fmu:
+        inst = fmu.instance(parameters=p)
+        got = np.empty((n, 2))
+        times = np.empty(n)
+        for k in range(n):
+            inst.set(x_m=x_m[k], xdot_m=xdot_m[k])
+            times[k] = inst.time
+            got[k] = inst.get("f_h", "x_d")
+            inst.step(h)
+        inst.close()
+    x_d = p["amplitude"] * np.sin(p["frequency"] * times)
+    xdot_d = p["amplitude"] * p["frequency"] * np.cos(p["frequency"] * times)
+    f_h = p["K_h"] * (x_d - x_m) + p["B_h"] * (xdot_d - xdot_m)
+    error = float(max(np.max(np.abs(got[:, 1] - x_d)) / p["amplitude"],
+                      np.max(np.abs(got[:, 0] - f_h)) / np.max(np.abs(f_h))))
+    return Outcome(error <= 1e-12, f"sine profile and impedance law: max relative error "
+                   f"{error:.1e} (limit 1e-12)", {"error": error})
+
+
+def check_delay_channel(path, h: float = H, n: int = 200) -> Outcome:
+    """Delays of 5 steps (forward) and 7.5 steps (backward) on ramps, plus the input d.
+
+    Linear interpolation is exact on a ramp, so u_r(t) = u_l(t - T1) + d(t) and
+    v_l(t) = v_r(t - T2) once t >= T (0 before); tolerance 1e-12 (rounding of t - T).
+    """
+    t1, t2 = 5 * h, 7.5 * h
+    t = np.arange(n) * h
+    u_l, v_r, d = 0.3 + 2.0 * t, -0.1 + 3.0 * t, 0.05 * np.sin(40.0 * t)
+    with Fmu(path) as fmu:
+        inst = fmu.instance(parameters={"T1": t1, "T2": t2})
+        got = np.empty((n, 2))
+        for k in range(n):
+            inst.set(u_l=u_l[k], v_r=v_r[k], d=d[k])
+            got[k] = inst.get("u_r", "v_l")
+            inst.step(h)
+        inst.close()
+    want_u = np.where(t >= t1 - 1e-12, 0.3 + 2.0 * (t - t1), 0.0) + d
+    want_v = np.where(t >= t2 - 1e-12, -0.1 + 3.0 * (t - t2), 0.0)
+    error = float(max(np.max(np.abs(got[:, 0] - want_u)), np.max(np.abs(got[:, 1] - want_v))))
+    return Outcome(error <= 1e-12, f"T1 = 5 h, T2 = 7.5 h on ramps, with d: max error {error:.1e} "
+                   "(limit 1e-12)", {"error": error})
+
+
 # --------------------------------------------------------------------------- the table
 
 
@@ -854,6 +948,12 @@ def behaviour_checks(name: str, fmus: dict) -> list:
         return checks
     if name == "Teleoperator":
         return [("pd vs scipy, ideal", lambda: check_teleoperator(path))]
+    if name == "HSI":
+        return [("vs scipy lsim (zoh, foh)", lambda: check_hsi(path))]
+    if name == "Human":
+        return [("sine profile, impedance law", lambda: check_human(path))]
+    if name == "DelayChannel":
+        return [("integer/fractional delays", lambda: check_delay_channel(path))]
     return []
 
 

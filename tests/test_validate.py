@@ -23,12 +23,15 @@ def test_run_validation_passes_for_a_good_fmu(fmu):
     assert all(r.passed for r in rows), [V.format_row(r) for r in rows if not r.passed]
 
 
-def test_every_component_has_behaviour_checks_or_generic_ones(fmus):
+def test_every_component_has_passing_behaviour_checks(fmus):
+    """validate checks each of the nine components' behaviour, not only the generic FMI part."""
+    assert len(fmus) == 9
     for name in fmus:
-        assert isinstance(V.behaviour_checks(name, fmus), list)
-    for name in ("SpringDamper", "MassSpringDamper", "EyeTissue", "ScatteringLeft",
-                 "ScatteringRight", "Teleoperator"):
-        assert V.behaviour_checks(name, fmus)
+        checks = V.behaviour_checks(name, fmus)
+        assert checks, name
+        for label, thunk in checks:
+            outcome = thunk()
+            assert outcome.passed, f"{name} {label}: {outcome.detail}"
 
 
 def _broken_copy(source, target):
