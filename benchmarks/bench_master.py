@@ -1,0 +1,123 @@
+"""Communication steps per second of the compiled master and the Python master, side by side.
+
+Runs a system config (default ``configs/eye_surgery.toml``: 7 FMUs, 10 s at 1 ms, one algebraic
+loop solved at every point) with every connected signal recorded, through
+
+- the compiled master (:func:`orchestrator.engine.run_plan`), with recording and, for
+  reference, without (an empty record list);
+- the Python reference master (:func:`orchestrator.master.run`): a plain Python loop over the
+  same FMUs through fmpy's ctypes bindings,
+
+checks that both give bit-identical records, and prints steps/s and the ratio. Each
+repetition instantiates the FMUs afresh; the time is ``Trace.wall_time`` (the stepping loop,
+not the instantiation); the figure reported is the median over the repetitions.
+
+Usage::
+
+    python benchmarks/bench_master.py [CONFIG] [--repeat N] [--python-repeat N] [--json FILE]
+
+The figures and this command are in ``docs/performance.md`` (section "Master speed").
+"""
+
+from __future__ import annotations
+
+import os
+
+# no BLAS worker threads spinning next to the stepping loop (2-core machines)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from orchestrator.build import build_all  # noqa: E402
+from orchestrator.config import load_document  # noqa: E402
+from orchestrator.engine import build_engine, run_plan  # noqa: E402
+from orchestrator.master import run as python_run  # noqa: E402
+from orchestrator.system import ConfigWarning, make_plan, system_from_document  # noqa: E402
+
+
+def plan_of(config: Path):
+    """The config's plan with every connected signal recorded (``[record]`` dropped)."""
+    doc = load_document(config)
+    doc.data.pop("record", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        return make_plan(system_from_document(doc))
+
+
+def timed(plan, runner, repeat: int) -> tuple[list, object]:
+    """Steps/s of ``repeat`` fresh runs, and the last run's trace."""
+    rates, trace = [], None
+    for _ in range(repeat):
+        plan.instantiate()
+        try:
+            trace = runner(plan, progress=False)
+        finally:
+            plan.free()
+        if trace.error is not None:
+            raise SystemExit(f"the run failed: {trace.error}")
+        rates.append(plan.n_steps / trace.wall_time)
+    return rates, trace
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("config", nargs="?", default=str(ROOT / "configs" / "eye_surgery.toml"))
+    parser.add_argument("--repeat", type=int, default=21, help="compiled runs (default 21)")
+    parser.add_argument("--python-repeat", type=int, default=3, help="Python runs (default 3)")
+    parser.add_argument("--json", type=Path, help="also write the figures to this file")
+    args = parser.parse_args(argv)
+
+    build_all()
+    build_engine()
+    plan = plan_of(Path(args.config))
+    compiled, trace_c = timed(plan, run_plan, args.repeat)
+    python, trace_p = timed(plan, python_run, args.python_repeat)
+    identical = trace_c.data.tobytes() == trace_p.data.tobytes()
+    plan.record = np.empty(0, dtype=np.int64)
+    plan.record_names, plan.record_units = [], []
+    bare, _ = timed(plan, run_plan, args.repeat)
+
+    result = {
+        "config": str(args.config), "steps": plan.n_steps, "instances": len(plan.instances),
+        "recorded_signals": trace_c.data.shape[1],
+        "loops": trace_c.stats["loops"],
+        "compiled_steps_per_s": statistics.median(compiled),
+        "compiled_best_steps_per_s": max(compiled),
+        "compiled_no_record_steps_per_s": statistics.median(bare),
+        "python_steps_per_s": statistics.median(python),
+        "ratio": statistics.median(compiled) / statistics.median(python),
+        "bit_identical": identical,
+        "repeat": args.repeat, "python_repeat": args.python_repeat,
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+                   f"Python {platform.python_version()}",
+    }
+    print(f"config          {result['config']} ({result['steps']} steps, {result['instances']} FMUs, "
+          f"{result['recorded_signals']} signals recorded)")
+    for loop in result["loops"]:
+        print(f"algebraic loop  {len(loop['signals'])} signals, {loop['tears']} tears, "
+              f"{loop['newton_iterations'] / result['steps']:.3f} Newton iterations per step, "
+              f"{loop['jacobians']} Jacobian(s)")
+    print(f"compiled        {result['compiled_steps_per_s']:>12,.0f} steps/s (median of {args.repeat}; "
+          f"best {result['compiled_best_steps_per_s']:,.0f})")
+    print(f"compiled, no record {result['compiled_no_record_steps_per_s']:>8,.0f} steps/s")
+    print(f"python master   {result['python_steps_per_s']:>12,.0f} steps/s (median of {args.python_repeat})")
+    print(f"ratio           {result['ratio']:>12,.1f} x")
+    print(f"bit-identical   {identical}")
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    main()

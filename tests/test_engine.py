@@ -1,0 +1,138 @@
+"""The compiled master (orchestrator.engine) against the Python reference master.
+
+The contract (orchestrator/plan.py) is bit-identity: same operation order, same Newton
+iterations, same IEEE arithmetic. So every comparison here is exact (``tobytes`` equality,
+tolerance zero), never approximate.
+"""
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator import engine
+from orchestrator.engine import library, run_plan
+from orchestrator.master import run as python_run
+from orchestrator.plan import FMUError, LoopError
+from orchestrator.system import ConfigWarning, load_system, make_plan
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ROOT / "configs"
+
+
+def plan_of(config, *overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        return make_plan(load_system(config, overrides))
+
+
+def run_with(plan, runner, **kwargs):
+    plan.instantiate()
+    try:
+        return runner(plan, progress=False, **kwargs)
+    finally:
+        plan.free()
+
+
+def assert_same(a, b):
+    assert a.data.shape == b.data.shape
+    assert a.data.tobytes() == b.data.tobytes()
+    assert a.times.tobytes() == b.times.tobytes()
+    assert a.stats == b.stats
+
+
+CASES = [
+    (CONFIGS / "section5.toml", ("simulation.stop=1.0",)),
+    (CONFIGS / "eye_surgery.toml", ("simulation.stop=1.0",)),
+    (CONFIGS / "msd.toml", ("simulation.stop=1.0",)),
+    (CONFIGS / "variants" / "section5_pd.toml", ("simulation.stop=1.0",)),
+    (CONFIGS / "variants" / "section5_direct.toml", ("simulation.stop=1.0",)),
+    # Jacobi adds a step of delay per connection: this loop then diverges after ~0.5 s
+    (CONFIGS / "section5.toml", ("simulation.stop=0.3", "simulation.method=\"jacobi\"")),
+]
+
+
+@pytest.mark.parametrize("config,overrides", CASES,
+                         ids=[f"{c.stem}{'-jacobi' if 'jacobi' in ''.join(o) else ''}" for c, o in CASES])
+def test_compiled_equals_python_master_exactly(fmus, config, overrides):
+    plan = plan_of(config, *overrides)
+    expected = run_with(plan, python_run)
+    actual = run_with(plan, run_plan)
+    assert expected.error is None and actual.error is None
+    assert actual.data.shape == (plan.n_steps + 1, len(plan.record))
+    assert_same(actual, expected)
+
+
+def test_loop_statistics_match_the_linear_loop(fmus):
+    """These FMUs are linear: one Jacobian, then one Newton correction per point (after t = 0)."""
+    plan = plan_of(CONFIGS / "eye_surgery.toml", "simulation.stop=0.5")
+    trace = run_with(plan, run_plan)
+    (loop,) = trace.stats["loops"]
+    assert loop["jacobians"] == 1
+    assert loop["max_iterations_per_point"] == 1
+    assert plan.n_steps - 10 <= loop["newton_iterations"] <= plan.n_steps + 1
+
+
+def test_chunk_boundaries_do_not_change_the_result(fmus, monkeypatch):
+    plan = plan_of(CONFIGS / "section5.toml", "simulation.stop=0.2")
+    whole = run_with(plan, run_plan)
+    monkeypatch.setattr(engine, "CHUNK", 7)  # 201 points: 28 full chunks and a partial one
+    chunked = run_with(plan, run_plan)
+    assert_same(chunked, whole)
+
+
+def test_records_into_a_given_array(fmus):
+    plan = plan_of(CONFIGS / "section5.toml", "simulation.stop=0.1")
+    out = np.full((plan.n_steps + 1, len(plan.record)), np.nan)
+    trace = run_with(plan, run_plan, out=out)
+    assert np.shares_memory(trace.data, out)
+    assert np.isfinite(out).all()
+    with pytest.raises(ValueError, match="shape"):
+        run_with(plan, run_plan, out=np.empty((3, 3)))
+
+
+def test_an_fmu_error_names_the_instance_and_time(fmus):
+    """A step of x_d to 1e308 at t = 0.5 makes the hand's force overflow to inf; the HSI
+    rejects that input. Both masters stop at the same point, with the same message."""
+    plan = plan_of(CONFIGS / "section5.toml", "simulation.stop=1.0",
+                   'components.human.profile="step"', "components.human.amplitude=1e308",
+                   "components.human.t_start=0.5")
+    expected = run_with(plan, python_run)
+    actual = run_with(plan, run_plan)
+    assert isinstance(actual.error, FMUError)
+    assert actual.error.instance == "hsi"
+    assert actual.error.function == "fmi2SetReal"
+    assert 0.5 <= actual.error.time <= 0.501
+    assert "hsi" in str(actual.error) and "not finite" in str(actual.error)
+    assert str(actual.error) == str(expected.error)
+    assert_same(actual, expected)
+    assert actual.data.shape[0] == round(actual.error.time / plan.step)  # rows before the failure
+
+
+def test_a_loop_that_does_not_converge_is_reported(fmus):
+    """A tolerance no residual can meet: Newton stops after max_iterations at the same point."""
+    plan = plan_of(CONFIGS / "section5.toml", "simulation.stop=0.5",
+                   "simulation.loop_tolerance=1e-300", "simulation.loop_max_iterations=3")
+    expected = run_with(plan, python_run)
+    actual = run_with(plan, run_plan)
+    assert isinstance(actual.error, LoopError) and isinstance(expected.error, LoopError)
+    message = str(actual.error)
+    assert "did not converge" in message and "scattering_r.xdot_s" in message
+    failed_at = plan.start + len(actual.times) * plan.step  # the point after the last row
+    assert f"t = {failed_at:.6g} s" in message
+    assert_same(actual, expected)
+
+
+def test_the_library_is_rebuilt_when_the_source_changes(tmp_path, monkeypatch):
+    source = tmp_path / "engine.c"
+    source.write_text(library.SOURCE.read_text())
+    monkeypatch.setattr(library, "SOURCE", source)
+    monkeypatch.setattr(library, "CACHE_DIR", tmp_path / "cache")
+    first, built = library.build_engine()
+    assert built and first.is_file()
+    assert library.build_engine() == (first, False)
+    source.write_text(source.read_text() + "\n/* edited */\n")
+    second, built = library.build_engine()
+    assert built and second != first and second.is_file()
+    assert not first.exists()  # the stale library is removed
