@@ -1,19 +1,175 @@
 """The built-in task kinds of a study (``[task] kind``) and their option checks.
 
-Each kind is a task function ``(config, point, seed, options) -> dict`` (see
-:mod:`orchestrator.study.tasks`). They call the analysis/optimizer and the co-simulation
-through their public APIs only.
+Each kind is a task function ``(config, point, seed, options) -> dict`` (the contract of
+:mod:`orchestrator.study.tasks`). They reach the frequency-domain analysis and the
+co-simulation only through their public APIs (:func:`orchestrator.analysis.from_config.load_case`,
+:func:`orchestrator.optimize.certified_optimum` / :func:`~orchestrator.optimize.swarm_optimum`,
+:func:`orchestrator.analysis.cost.cost`, :func:`orchestrator.simulate.simulate`).
+
+``optimize``
+    Options: ``classes`` (default ``["diagonal", "symmetric"]``), ``bounds`` (default
+    ``["nonneg", "signed"]``), ``swarm_runs`` (default 0: independent runs of the paper's
+    particle swarm per class and bounds, each one restart with its own seed derived from the
+    point's seed; swarm size and iterations from the base config's ``[optimize]``),
+    ``supply`` (``"sweep"`` default, or ``"lmi"``: how ``(delta_e, eps_e)`` are computed).
+    Outputs per class ``C`` and bounds ``V``: ``J_C_V`` (certified optimum), ``theta_deg_C_V``,
+    ``B_C_V`` (2x2), ``boundary_C_V``; with swarm runs also ``Jswarm_best_C_V``,
+    ``Jswarm_worst_C_V``, ``Jswarm_spread_C_V = (worst - best) / J_C_V`` and
+    ``Jswarm_gap_C_V = best / J_C_V - 1``. Always ``delta_e``, ``eps_e``, ``T``.
+``evaluate_cost``
+    Options: ``M`` (2x2, optional; default: the config's own ``B`` with ``theta`` from eq. 4
+    unless the config fixes it). Outputs ``J``, ``theta_deg`` (when ``M`` is not given), ``M``,
+    ``T``.
+``cosim``
+    Options: ``force`` (signal, default ``"environment.f_e"``), ``impedance_at`` (rad/s list,
+    or ``"multisine"``: the Human's multisine frequencies), ``t_from`` (start of the impedance
+    fit, s; default half the run), ``settling`` (``{signal, band}``: the last time the signal
+    is farther than ``band * max |signal - final|`` from its final value), ``design``
+    (``{class, bounds}``: points whose ``scattering_l`` is ``mode = "generalized"`` first get the
+    certified optimum of ``B`` and ``theta`` for their own config, in both scattering blocks).
+    Outputs ``peak_force``, ``channel_energy_final``, ``channel_energy_min``,
+    ``channel_energy_max``, ``sim_error`` (None when the run completed), ``sim_time``
+    (simulated seconds), optional ``settling_time``, ``Zh_w``, ``Zh_abs``, ``Zh_phase_deg``,
+    and ``J_design`` with ``design``.
 """
 
 from __future__ import annotations
 
-from ..config import ConfigError
+import numpy as np
 
-KINDS: dict = {}
+from ..config import Document
+from .definition import point_seed
+
+OPTIMIZE_OPTIONS = {"classes", "bounds", "swarm_runs", "supply"}
+EVALUATE_OPTIONS = {"M"}
+COSIM_OPTIONS = {"force", "impedance_at", "t_from", "settling", "design", "engine"}
+
+
+def _case(config, path=None):
+    from ..analysis.from_config import load_case
+
+    return load_case(Document(data=config, path=path))
+
+
+def _supply(case, method):
+    from ..analysis.dissipativity import family_indices
+
+    found = family_indices(case.env.polys, method)
+    return float(found.delta), float(found.eps)
+
+
+def optimize(config, point, seed, options):
+    """Certified optimum of ``B`` per class and bounds at one point (and the swarm's spread)."""
+    from ..optimize import certified_optimum, swarm_optimum
+
+    case = _case(config)
+    settings = case.optimize
+    supply = _supply(case, options.get("supply", "sweep"))
+    out = {"delta_e": supply[0], "eps_e": supply[1], "T": case.T}
+    run = 0
+    for cls in options.get("classes", ["diagonal", "symmetric"]):
+        for bounds in options.get("bounds", ["nonneg", "signed"]):
+            common = dict(env=case.env, T=case.T, cls=cls, bounds=bounds, b_max=settings["b_max"],
+                          grid=case.grid, supply=supply)
+            best = certified_optimum(**common)
+            tag = f"{cls}_{bounds}"
+            out.update({f"J_{tag}": best.J, f"theta_deg_{tag}": best.theta_deg,
+                        f"B_{tag}": best.B.tolist(), f"boundary_{tag}": bool(best.boundary)})
+            runs = int(options.get("swarm_runs", 0))
+            if runs:
+                found = []
+                for _ in range(runs):
+                    found.append(swarm_optimum(**common, seed=point_seed(seed, run),
+                                               swarm=settings["swarm"],
+                                               iterations=settings["iterations"], restarts=1).J)
+                    run += 1
+                lo, hi = min(found), max(found)
+                out.update({f"Jswarm_best_{tag}": lo, f"Jswarm_worst_{tag}": hi,
+                            f"Jswarm_spread_{tag}": (hi - lo) / best.J,
+                            f"Jswarm_gap_{tag}": lo / best.J - 1.0})
+    return out
+
+
+def evaluate_cost(config, point, seed, options):
+    """``J`` of a given ``M``, or of the config's own ``B`` (theta from eq. 4 unless fixed)."""
+    from ..analysis.cost import cost
+    from ..analysis.scattering import scattering_matrix, supply_matrix
+
+    case = _case(config)
+    out = {"T": case.T}
+    if "M" in options:
+        M = np.asarray(options["M"], dtype=float)
+    else:
+        s = scattering_matrix(case.B, supply_matrix(*_supply(case, "sweep")), theta=case.theta)
+        M = s.M
+        out["theta_deg"] = s.theta_deg
+    out.update({"J": float(cost(M, case.env, case.grid, case.T)), "M": M.tolist()})
+    return out
+
+
+def cosim(config, point, seed, options):
+    """Co-simulate the point's config and reduce the run to metrics."""
+    from ..simulate import load, simulate
+    from ..transparency import estimate_impedance, multisine_frequencies
+
+    out = {}
+    design = options.get("design")
+    scattering = config.get("components", {}).get("scattering_l", {})
+    if design and scattering.get("mode", "generalized") == "generalized":
+        config, out["J_design"] = _with_optimum(config, design)
+    system = load(config)
+    result = simulate(system, engine=options.get("engine", "auto"), progress=False, build=False,
+                      raise_errors=False)
+    times = result.times
+    force = result[options.get("force", "environment.f_e")]
+    channel = result.energy.get("E:channel")
+    out.update({"sim_error": result.summary["error"],
+                "sim_time": float(times[-1] - times[0]) if len(times) else 0.0,
+                "peak_force": float(np.max(np.abs(force))) if len(force) else None})
+    if channel is not None and len(channel):
+        out.update({"channel_energy_final": float(channel[-1]),
+                    "channel_energy_min": float(channel.min()),
+                    "channel_energy_max": float(channel.max())})
+    settling = options.get("settling")
+    if settling and len(times):
+        signal = result[settling["signal"]]
+        deviation = np.abs(signal - signal[-1])
+        outside = np.nonzero(deviation > settling.get("band", 0.02) * deviation.max())[0]
+        # the last sample has deviation 0, so outside[-1] + 1 is always a sample
+        out["settling_time"] = float(times[outside[-1] + 1] - times[0]) if outside.size else 0.0
+    frequencies = options.get("impedance_at")
+    if frequencies and result.error is None:
+        if frequencies == "multisine":
+            frequencies = multisine_frequencies(system.components["human"])
+        t_from = options.get("t_from", (times[0] + times[-1]) / 2)
+        Z = estimate_impedance(times, result["hsi.xdot_m"], result["scattering_l.f_m"],
+                               frequencies, t_from)
+        out.update({"Zh_w": [float(w) for w in frequencies], "Zh_abs": np.abs(Z).tolist(),
+                    "Zh_phase_deg": np.degrees(np.angle(Z)).tolist()})
+    return out
+
+
+def _with_optimum(config, design):
+    """A copy of ``config`` with the certified optimum of ``B``, ``theta`` in both blocks."""
+    from ..optimize import certified_optimum
+    from .definition import apply_point
+
+    case = _case(config)
+    best = certified_optimum(case.env, case.T, design.get("class", "symmetric"),
+                             design.get("bounds", "signed"), case.optimize["b_max"], case.grid,
+                             _supply(case, "sweep"))
+    values = {"mode": "generalized", "b11": best.B[0, 0], "b12": best.B[0, 1],
+              "b21": best.B[1, 0], "b22": best.B[1, 1], "theta": best.theta}
+    return apply_point(config, {f"components.{block}.{key}": float(value)
+                                for block in ("scattering_l", "scattering_r")
+                                for key, value in values.items()}), best.J
+
+
+KINDS = {"optimize": optimize, "evaluate_cost": evaluate_cost, "cosim": cosim}
 
 
 def check(study) -> None:
-    """Validate the ``[task]`` table before any work starts.
+    """Validate the ``[task]`` table and the base config before any work starts.
 
     Raises
     ------
@@ -23,14 +179,47 @@ def check(study) -> None:
     from .tasks import resolve
 
     doc = study.document
+    task = study.task
     try:
-        resolve(study.task)
+        resolve(task)
     except (ValueError, ImportError) as exc:
-        key = "task.function" if study.task.get("kind") == "python" else "task.kind"
+        key = "task.function" if task.get("kind") == "python" else "task.kind"
         raise doc.error(f"{exc}.", key, "see docs/studies.md for the task kinds.") from None
-    checker = CHECKS.get(study.task["kind"])
-    if checker is not None:
-        checker(study)
+    kind = task["kind"]
+    if kind == "python":
+        return
+    allowed = {"optimize": OPTIMIZE_OPTIONS, "evaluate_cost": EVALUATE_OPTIONS,
+               "cosim": COSIM_OPTIONS}[kind]
+    unknown = sorted(set(task) - allowed - {"kind"})
+    if unknown:
+        raise doc.error(f"unknown option(s) {unknown} for kind {kind!r}.", f"task.{unknown[0]}",
+                        f"use {', '.join(sorted(allowed))}.")
+    if kind == "optimize":
+        from ..optimize import BOUNDS, CLASSES
+
+        for key, names in (("classes", CLASSES), ("bounds", BOUNDS)):
+            given = task.get(key, [])
+            if not isinstance(given, list) or not set(given) <= set(names):
+                raise doc.error(f"must be a list of {', '.join(names)}, got {given!r}.",
+                                f"task.{key}", f"write {key} = {list(names)[:2]!r}.")
+        runs = task.get("swarm_runs", 0)
+        if isinstance(runs, bool) or not isinstance(runs, int) or runs < 0:
+            raise doc.error(f"must be a whole number >= 0, got {runs!r}.", "task.swarm_runs")
+        if task.get("supply", "sweep") not in ("sweep", "lmi"):
+            raise doc.error("must be 'sweep' or 'lmi'.", "task.supply")
+    if kind in ("optimize", "evaluate_cost"):
+        _case(apply_first_point(study), study.base_path)   # the base must be an analysis case
+    if kind == "cosim":
+        from ..build import build_component
+        from ..simulate import load
+
+        system = load(apply_first_point(study))
+        for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
+            build_component(name)    # once here: workers run with build=False
 
 
-CHECKS: dict = {}
+def apply_first_point(study) -> dict:
+    """The config of the study's first point (to validate the base config early)."""
+    from .definition import apply_point
+
+    return apply_point(study.base, study.overrides(study.points()[0]))
