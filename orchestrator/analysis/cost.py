@@ -1,0 +1,157 @@
+"""Transparency cost ``J = sum_m int |Z_h(jw) - Z_e(jw)|^2 dw`` (eq. 14) on an explicit grid.
+
+``kind = "linear"``: ``numpy.linspace(w_min, w_max, n)`` with trapezoid weights over the whole,
+possibly two-sided, range (``w_min = -w0``, ``w_max = w0`` is the paper's ``int_{-w0}^{w0}``).
+``kind = "log"``: ``numpy.logspace(log10 w_min, log10 w_max, n)`` over positive frequencies with
+trapezoid weights, counted twice since ``|dZ(jw)|^2`` is even in ``w`` (real-coefficient
+systems: ``Z(-jw) = conj Z(jw)``).
+
+The integrand near ``w = 0`` (docs/analysis.md): an environment with a spring (a pole of ``Z_e``
+at ``s = 0``: all three environment components) displays the stiffness
+``k_h = k det M / (det M + k T mu12 mu22)`` instead of ``k``, so ``|dZ|^2 ~ (k_h - k)^2 / w^2``:
+not integrable at 0. The grid value of ``J`` is then dominated by the points nearest 0
+(about ``8 (k_h - k)^2 / dw`` for an even linear grid) and :func:`poles_in_band` reports it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .impedance import characteristic, displayed_impedance
+
+KINDS = ("linear", "log")
+
+
+class GridError(ValueError):
+    """A grid that cannot be used (bad bounds, or a grid point on a pole of ``Z_e``)."""
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Frequency grid of the cost (rad/s)."""
+
+    kind: str = "linear"
+    w_min: float = -100.0
+    w_max: float = 100.0
+    n: int = 1000
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise GridError(f"grid kind must be one of {KINDS}, got {self.kind!r}")
+        if not (np.isfinite(self.w_min) and np.isfinite(self.w_max) and self.w_max > self.w_min):
+            raise GridError(f"need finite w_min < w_max, got {self.w_min}, {self.w_max}")
+        if self.kind == "log" and self.w_min <= 0:
+            raise GridError(f"a log grid needs w_min > 0, got {self.w_min}")
+        if int(self.n) != self.n or self.n < 2:
+            raise GridError(f"need an integer n >= 2, got {self.n}")
+
+    def frequencies(self) -> np.ndarray:
+        """The grid points ``w``."""
+        if self.kind == "linear":
+            return np.linspace(self.w_min, self.w_max, int(self.n))
+        return np.logspace(np.log10(self.w_min), np.log10(self.w_max), int(self.n))
+
+    def weights(self) -> np.ndarray:
+        """Trapezoid weights (doubled for a log grid), so that ``J = sum(weights * |dZ|^2)``."""
+        w = self.frequencies()
+        dw = np.diff(w)
+        weights = np.zeros_like(w)
+        weights[:-1] += dw / 2
+        weights[1:] += dw / 2
+        return 2.0 * weights if self.kind == "log" else weights
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "w_min": float(self.w_min), "w_max": float(self.w_max), "n": int(self.n)}
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """Everything of ``J`` that does not depend on ``M``: evaluate once, reuse for every candidate."""
+
+    s: np.ndarray        # (N,)
+    Ze: np.ndarray       # (F, N)
+    weights: np.ndarray  # (N,)
+    T: float
+
+
+def prepare(env, grid: Grid, T: float) -> Prepared:
+    """Evaluate ``Z_e`` of the family on the grid.
+
+    Raises
+    ------
+    GridError
+        When a grid point hits a pole of ``Z_e`` (e.g. ``w = 0`` for a spring: use an even ``n``
+        on a symmetric linear grid, or a log grid).
+    """
+    if not (np.isfinite(T) and T >= 0):
+        raise GridError(f"round-trip delay T must be finite and >= 0, got {T!r}")
+    w = grid.frequencies()
+    s = 1j * w
+    Ze = env.response(s)
+    if not np.all(np.isfinite(Ze)):
+        bad = w[np.any(~np.isfinite(Ze), axis=0)]
+        raise GridError(f"grid point(s) w = {bad.tolist()} rad/s hit a pole of Z_e, where J is infinite")
+    return Prepared(s=s, Ze=Ze, weights=grid.weights(), T=float(T))
+
+
+def cost_from(M, prep: Prepared) -> np.ndarray:
+    """``J`` for a stack of ``M`` (shape ``(..., 2, 2)``) on prepared data; shape ``M.shape[:-2]``."""
+    Zh = displayed_impedance(M, prep.Ze, prep.s, prep.T)
+    dZ = Zh - prep.Ze
+    err = dZ.real ** 2 + dZ.imag ** 2
+    return np.einsum("...fn,n->...", err, prep.weights)
+
+
+def cost(M, env, grid: Grid, T: float) -> np.ndarray:
+    """Transparency cost ``J`` (eq. 14) of one ``M`` or a stack of them.
+
+    Examples
+    --------
+    >>> from orchestrator.analysis.environment import make_environment
+    >>> env = make_environment("SpringDamper", {"k": 500.0, "b": 20.0})
+    >>> float(cost(np.eye(2), env, Grid("linear", -100, 100, 1000), 0.0))
+    0.0
+    """
+    return cost_from(M, prepare(env, grid, T))
+
+
+def poles_in_band(M, env, grid: Grid, T: float, n_scan: int = 20000) -> list[float]:
+    """Frequencies in the grid's band where ``Z_h`` or ``Z_e`` has a pole on the imaginary axis.
+
+    ``Z_e``'s axis poles come from its denominator. ``Z_h``'s are the real ``w`` where the
+    characteristic function ``D(jw)`` of eq. (8) (times ``den_e``) vanishes: found as local
+    minima of ``|D| / (|den_e| |mu11 mu22| + |num_e| |mu12 mu22|)`` below ``1e-9`` on a fine scan,
+    refined. A grid value of ``J`` over such a band is an artefact of the grid.
+    """
+    from scipy.optimize import minimize_scalar
+
+    M = np.asarray(M, dtype=float)
+    lo, hi = (0.0, max(abs(grid.w_min), abs(grid.w_max))) if grid.kind == "linear" else (grid.w_min, grid.w_max)
+    if grid.kind == "linear" and grid.w_min > 0:
+        lo = grid.w_min
+    if grid.kind == "linear" and grid.w_max < 0:
+        lo, hi = -grid.w_max, -grid.w_min
+    found = {w for w in env.axis_poles() if lo <= w <= hi}
+    m11, m12, m21, m22 = M.ravel()
+    scale_d, scale_n = abs(m11 * m22) + abs(m12 * m21), abs(m12 * m22)
+    for num, den in env.polys:
+        def rel(w):
+            s = 1j * np.asarray(w, dtype=float)
+            d = characteristic(M, np.polyval(num, s), np.polyval(den, s), s, T)
+            ref = np.abs(np.polyval(den, s)) * scale_d + np.abs(np.polyval(num, s)) * scale_n
+            return np.abs(d) / np.where(ref > 0, ref, 1.0)
+
+        w = np.linspace(lo, hi, n_scan)
+        r = rel(w)
+        idx = np.where((r[1:-1] <= r[:-2]) & (r[1:-1] <= r[2:]))[0] + 1
+        for i in idx:
+            res = minimize_scalar(lambda x: float(rel(x)), bounds=(w[i - 1], w[i + 1]), method="bounded",
+                                  options={"xatol": 1e-12 * max(1.0, w[i])})
+            if res.fun < 1e-9:
+                found.add(round(float(res.x), 6))
+        if r[0] < 1e-9:
+            found.add(round(float(lo), 6))
+    return sorted(float(w) for w in found)
+

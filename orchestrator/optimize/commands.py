@@ -1,0 +1,203 @@
+"""The ``telecosim analyze`` and ``telecosim optimize`` commands (registered in ``orchestrator.cli``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from ..cli import user_errors
+from ..config import ConfigError, load_document, parse_value
+from .structure import BOUNDS, CLASSES
+
+
+def _indices(case, doc):
+    """``(env, left, lmi)`` IF-OFP indices: the sweep (exact to rounding) is used, the KYP LMI
+    (cvxpy, accurate to the solver's ~1e-8) cross-checks it."""
+    from ..analysis.dissipativity import family_indices, ifofp_sweep
+
+    env = family_indices(case.env.polys, "sweep")
+    lmi = family_indices(case.env.polys, "lmi")
+    for name in ("delta", "eps"):
+        a, b = getattr(env, name), getattr(lmi, name)
+        if abs(a - b) > 1e-5 * max(1.0, abs(a)):
+            click.echo(f"warning: {name}_e: sweep {a:.8g} and LMI {b:.8g} disagree", err=True)
+    if env.delta * env.eps >= 0.25:
+        raise doc.error("the environment's supply matrix is not indefinite.", "components.environment",
+                        "check the environment parameters.")
+    return env, ifofp_sweep(*case.left), lmi
+
+
+def _prepared(case, doc):
+    from ..analysis.cost import GridError, prepare
+
+    try:
+        return prepare(case.env, case.grid, case.T)
+    except GridError as exc:
+        raise doc.error(f"{exc}.", "grid.n", "use an even n on a symmetric linear grid (so w = 0 is not a "
+                        "grid point) or kind = \"log\".") from None
+
+
+def _band(grid):
+    hi = max(abs(grid.w_min), abs(grid.w_max))
+    lo = grid.w_min if grid.kind == "log" else hi / 1000
+    return lo, hi
+
+
+def _warn_poles(poles):
+    if poles:
+        click.echo(f"warning: Z_h or Z_e has poles on the imaginary axis in the band at w = {[float(p) for p in poles]} rad/s; "
+                   "the grid value of J is an artefact of the grid there (docs/analysis.md).", err=True)
+
+
+def _out_dir(doc, config, out):
+    return Path(out or doc.get("output.dir") or Path("out") / Path(config).stem)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+
+
+@click.command()
+@click.argument("config", type=click.Path())
+@click.option("--out", "out", default=None, help="Output directory (default: [output] dir or out/<config>).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a config value.")
+@user_errors
+def analyze(config, out, overrides):
+    """Evaluate the config's own B: IF-OFP indices, theta (eq. 4), M, J, poles, stability, Bode plot."""
+    import numpy as np
+
+    from ..analysis.cost import cost_from, poles_in_band
+    from ..analysis.dissipativity import stability_test
+    from ..analysis.disturbance import disturbance_rejection, normalise
+    from ..analysis.from_config import load_case
+    from ..analysis.plot import bode
+    from ..analysis.scattering import ScatteringError, scattering_matrix, supply_matrix, transformed_supply
+
+    doc = load_document(config, overrides)
+    case = load_case(doc)
+    env_idx, left_idx, lmi = _indices(case, doc)
+    Pe = supply_matrix(env_idx.delta, env_idx.eps)
+    try:
+        s = scattering_matrix(case.B, Pe, theta=case.theta)
+    except ScatteringError as exc:
+        raise doc.error(f"{exc}.", "components.scattering_l", "use an invertible, well-conditioned B.") from None
+    W = s.W
+    eq4 = bool(abs(W[0, 1]) <= 1e-9 * np.max(np.abs(W)) and W[0, 0] > 0 > W[1, 1])
+    prep = _prepared(case, doc)
+    J = float(cost_from(s.M, prep))
+    poles = poles_in_band(s.M, case.env, case.grid, case.T)
+    _warn_poles(poles)
+    test = stability_test(env_idx, left_idx)
+    lo, hi = _band(case.grid)
+    w = np.logspace(np.log10(lo), np.log10(hi), 400)
+    Ym = np.polyval(case.left[0], 1j * w) / np.polyval(case.left[1], 1j * w)
+    dist = (float(np.max(np.abs(disturbance_rejection(normalise(s.M, Pe), case.env.response(1j * w), Ym,
+                                                         1j * w, case.T1, case.T2)))) if eq4 else None)
+    out_dir = _out_dir(doc, config, out)
+    result = {"config": str(config), "delta_e": env_idx.delta, "eps_e": env_idx.eps,
+              "delta_e_lmi": lmi.delta, "eps_e_lmi": lmi.eps,
+              "delta_l": left_idx.delta, "eps_l": left_idx.eps, "B": s.B.tolist(),
+              "P_B": transformed_supply(s.B, Pe).tolist(), "theta_deg": s.theta_deg,
+              "theta_source": "config" if case.theta is not None else "eq4", "theta_satisfies_eq4": eq4,
+              "M": s.M.tolist(), "W": W.tolist(), "J": J, "T": case.T, "grid": case.grid.to_dict(),
+              "poles_in_band": poles, "stable": bool(eq4 and test.stable),
+              "stability": {"margins": list(test.margins), "verdict": test.verdict if eq4 else "not certified",
+                            "test": "eps_l + delta_e > 0 and eps_e + delta_l > 0 (Section 2.1)"},
+              "disturbance_peak": dist}
+    _write_json(out_dir / "analysis.json", result)
+    bode(out_dir / "analysis_bode.png", s.M, case.env, case.T, lo, hi, title=f"{Path(config).name}: config B")
+    click.echo(f"J = {J:.6g}, theta = {s.theta_deg:.4f} deg, stable = {result['stable']} "
+               f"({result['stability']['verdict']}) -> {out_dir / 'analysis.json'}")
+
+
+@click.command()
+@click.argument("config", type=click.Path())
+@click.option("--class", "cls", type=click.Choice(CLASSES), default=None, help="Class of B (default: [optimize] class).")
+@click.option("--bounds", type=click.Choice(BOUNDS), default=None, help="Bounds of B (default: [optimize] bounds).")
+@click.option("--seed", type=int, default=None, help="Swarm seed (default: [optimize] seed).")
+@click.option("--out", "out", default=None, help="Output directory (default: [output] dir or out/<config>).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a config value.")
+@click.option("--apply", "apply_", is_flag=True, help="Also write a copy of the config with the optimised B and theta.")
+@user_errors
+def optimize(config, cls, bounds, seed, out, overrides, apply_):
+    """Minimise J over B (certified 1-D search + the paper's particle swarm); write optimum.json and a Bode plot."""
+    from ..analysis.cost import poles_in_band
+    from ..analysis.dissipativity import stability_test
+    from ..analysis.from_config import load_case
+    from ..analysis.plot import bode
+    from . import certified_optimum, swarm_optimum
+
+    doc = load_document(config, overrides)
+    case = load_case(doc)
+    settings = dict(case.optimize)
+    settings.update({k: v for k, v in (("class", cls), ("bounds", bounds), ("seed", seed)) if v is not None})
+    env_idx, left_idx, lmi = _indices(case, doc)
+    _prepared(case, doc)
+    supply = (env_idx.delta, env_idx.eps)
+    common = dict(env=case.env, T=case.T, cls=settings["class"], bounds=settings["bounds"],
+                  b_max=settings["b_max"], grid=case.grid, supply=supply)
+    best = certified_optimum(**common)
+    found = swarm_optimum(**common, seed=settings["seed"], swarm=settings["swarm"],
+                          iterations=settings["iterations"], restarts=settings["restarts"])
+    gap = found.J / best.J - 1.0 if best.J > 0 else found.J
+    if gap > 1e-3:
+        click.echo(f"warning: the swarm's J is {gap:.3%} above the certified optimum", err=True)
+    poles = poles_in_band(best.M, case.env, case.grid, case.T)
+    _warn_poles(poles)
+    test = stability_test(env_idx, left_idx)
+    out_dir = _out_dir(doc, config, out)
+    result = {"config": str(config), **best.to_dict(), "poles_in_band": poles, "stable": bool(test.stable),
+              "stability": {"margins": list(test.margins), "verdict": test.verdict,
+                            "delta_e_lmi": lmi.delta, "eps_e_lmi": lmi.eps, "delta_l": left_idx.delta, "eps_l": left_idx.eps},
+              "swarm": {**found.to_dict(), "seed": settings["seed"], "swarm": settings["swarm"],
+                        "iterations": settings["iterations"], "restarts": settings["restarts"],
+                        "gap": gap, "certified": bool(gap <= 1e-3)}}
+    _write_json(out_dir / "optimum.json", result)
+    lo, hi = _band(case.grid)
+    bode(out_dir / "optimum_bode.png", best.M, case.env, case.T, lo, hi,
+         title=f"{Path(config).name}: optimal {best.cls}/{best.bounds} B, J = {best.J:.4g}")
+    message = (f"{best.cls}/{best.bounds}: J = {best.J:.6g} (swarm {found.J:.6g}), theta = {best.theta_deg:.4f} deg"
+               f" -> {out_dir / 'optimum.json'}")
+    if apply_:
+        target = out_dir / f"{Path(config).stem}_optimized.toml"
+        apply_design(Path(config), overrides, best.B, best.theta, target)
+        message += f"; config with the optimum: {target}"
+    click.echo(message)
+
+
+def apply_design(config: Path, overrides, B, theta: float, target: Path) -> Path:
+    """Copy ``config`` (with its ``--set`` overrides) to ``target`` with ``B`` and ``theta`` (rad) in both
+    scattering blocks (``mode = "generalized"``), keeping the file's comments and layout."""
+    import tomlkit
+
+    doc = tomlkit.parse(config.read_text(encoding="utf-8"))
+    for item in overrides:
+        key, text = item.split("=", 1)
+        node = doc
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, tomlkit.table())
+        node[parts[-1]] = parse_value(text.strip())
+    values = {"mode": "generalized", "b11": float(B[0][0]), "b12": float(B[0][1]), "b21": float(B[1][0]),
+              "b22": float(B[1][1]), "theta": float(theta)}
+    for name in ("scattering_l", "scattering_r"):
+        table = doc.get("components", {}).get(name)
+        if table is None:
+            raise ConfigError(f"has no [components.{name}] to apply the optimum to.", config,
+                              f"components.{name}", None, f"add a [components.{name}] table.")
+        for key, value in values.items():
+            item = tomlkit.item(value)
+            item.comment("set by telecosim optimize --apply")
+            table[key] = item
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(tomlkit.dumps(doc), encoding="utf-8")
+    return target
+
+
+def register(main: click.Group) -> None:
+    """Add ``analyze`` and ``optimize`` to the ``telecosim`` group."""
+    main.add_command(analyze)
+    main.add_command(optimize)
