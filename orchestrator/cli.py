@@ -63,3 +63,7 @@ from .ssp_cli import export_ssp_command, import_ssp_command  # noqa: E402  (`exp
 
 main.add_command(export_ssp_command)
 main.add_command(import_ssp_command)
+
+from .optimize.commands import register as _register_analysis  # noqa: E402  (`analyze`, `optimize`)
+
+_register_analysis(main)
