@@ -1,0 +1,131 @@
+"""End to end: the co-simulation displays the impedance eq. (7)/(8) predicts.
+
+Z_h(jw) = F_m / Xdot_m is estimated from the co-simulated f_m and xdot_m of the Section 5 loop
+(Z_e = 500/s + 20, 10 ms each way) under a multisine from the Human (1..50 rad/s, six
+frequencies), by a least-squares fit after the transient, and compared with eq. (8) computed
+here with numpy from the same M and round trip T (an independent expectation: the simulated
+blocks are C code, eq. (8) is the paper's formula).
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from orchestrator.simulate import simulate
+from orchestrator.transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
+
+CONFIG = "tests/data/section5.toml"
+MULTISINE = ['components.human.profile="multisine"', "components.human.w0=1.0",
+             "components.human.w1=50.0", "components.human.n_sines=6", "simulation.stop=8.0"]
+SETTLE = 3.0  # s: the loop's transients have decayed well before (slowest pole ~ 0.2 s)
+
+
+def eq8(M, Ze, s, T):
+    """Eq. (8) of the paper, written out here independently of orchestrator.analysis."""
+    (m11, m12), (m21, m22) = M
+    e = np.exp(-s * T)
+    num = Ze * (m12 * m21 - m11 * m22 * e) + m11 * m21 * (1 - e)
+    den = (m12 * m21 * e - m11 * m22) + Ze * m22 * m12 * (e - 1)
+    return num / den
+
+
+def displayed(step, extra=()):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = simulate(CONFIG, MULTISINE + [f"simulation.step={step}", *extra], engine="python")
+    system = result.system
+    w = np.array(multisine_frequencies(system.components["human"]))
+    Zh = estimate_impedance(result.times, result["hsi.xdot_m"], result["scattering_l.f_m"], w, SETTLE)
+    channel = system.components["channel"]
+    return w, Zh, scattering_matrix_of(system), channel.value("T1") + channel.value("T2")
+
+
+def errors(Zh, Zref):
+    return np.abs(np.abs(Zh) / np.abs(Zref) - 1), np.abs(np.degrees(np.angle(Zh / Zref)))
+
+
+@pytest.fixture(scope="module")
+def runs(fmus):
+    return {h: displayed(h) for h in (0.002, 0.001, 0.0005)}
+
+
+def test_displayed_impedance_matches_eq8_at_1ms(runs):
+    w, Zh, M, T = runs[0.001]
+    assert len(w) >= 5 and w.min() >= 1.0 and w.max() <= 50.0
+    Ze = 500.0 / (1j * w) + 20.0
+    mag, phase = errors(Zh, eq8(M, Ze, 1j * w, T))
+    # the issue's bound: 2 % in magnitude, 2 degrees in phase
+    assert mag.max() < 0.02 and phase.max() < 2.0
+    # what is measured is far tighter (docs/orchestrator.md): 2e-5 and 0.01 degree
+    assert mag.max() < 1e-4 and phase.max() < 0.02
+
+
+def test_residual_shrinks_with_the_step_as_h_squared(runs):
+    worst = []
+    for h in (0.002, 0.001, 0.0005):
+        w, Zh, M, T = runs[h]
+        mag, phase = errors(Zh, eq8(M, 500.0 / (1j * w) + 20.0, 1j * w, T))
+        worst.append(max(mag.max(), np.radians(phase.max())))
+    assert worst[0] > worst[1] > worst[2]
+    # second order: halving h divides the residual by about 4 (3..5 allows the fit's noise)
+    assert 3.0 < worst[0] / worst[1] < 5.0 and 3.0 < worst[1] / worst[2] < 5.0
+
+
+def test_residual_is_the_tustin_warping_of_the_environment(runs):
+    """The sampled loop is exact at the communication points (integer-sample delays, static
+    scattering, ideal teleoperator), except the environment, which is the bilinear transform of
+    Z_e: Z_d(e^{jwh}) = Z_e(j w'), w' = (2/h) tan(wh/2). With that, eq. (8) matches to 1e-7."""
+    for h, (w, Zh, M, T) in runs.items():
+        wp = 2.0 / h * np.tan(w * h / 2.0)
+        mag, phase = errors(Zh, eq8(M, 500.0 / (1j * wp) + 20.0, 1j * w, T))
+        assert mag.max() < 1e-7 and phase.max() < 1e-5
+
+
+def test_zero_delay_displays_the_environment(fmus):
+    w, Zh, M, T = displayed(0.001, ["components.channel.T1=0.0", "components.channel.T2=0.0"])
+    assert T == 0.0
+    h = 0.001
+    Ze = 500.0 / (1j * w) + 20.0
+    Zd = 500.0 / (1j * 2.0 / h * np.tan(w * h / 2.0)) + 20.0
+    mag, phase = errors(Zh, Zd)
+    assert mag.max() < 1e-8 and phase.max() < 1e-6       # exactly the sampled environment
+    mag, phase = errors(Zh, Ze)
+    assert mag.max() < 1e-3 and phase.max() < 0.1        # and Z_e up to the O((wh)^2) warping
+
+
+SOFT_GRASP = ['components.human.profile="step"', "components.human.t_start=0.1",
+              "components.human.K_h=100.0", "components.human.B_h=5.0"]
+WAVE_AS_GENERALIZED = [f"components.{side}.{name}={value!r}"
+                       for side in ("scattering_l", "scattering_r")
+                       for name, value in (("b11", 20.0 ** 0.5), ("b12", 0.0), ("b21", 0.0),
+                                           ("b22", 20.0 ** -0.5), ("theta", np.pi / 4))]
+
+
+def quarter_peaks(config, T, stop, extra=()):
+    overrides = SOFT_GRASP + [f"simulation.stop={stop}", f"components.channel.T1={T / 2}",
+                              f"components.channel.T2={T / 2}", *extra]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = simulate(config, overrides, engine="python", raise_errors=False)
+    x = np.abs(result["hsi.xdot_m"])
+    n = len(x)
+    return [x[k * n // 4:(k + 1) * n // 4].max() for k in range(4)], result
+
+
+@pytest.mark.parametrize("T", [0.1, 0.5])
+def test_direct_force_reflection_diverges_where_scattering_stays_bounded(fmus, T):
+    """A loosely held handle (K_h = 100 N/m, B_h = 5 N s/m) against Z_e = 500/s + 20: the
+    delayed force loop has a DC gain Z_e/Z_m = 5 > 1, so direct force reflection diverges;
+    the scattering blocks (generalized mode, M = R(45 deg) diag(sqrt 20, 1/sqrt 20)) keep the
+    channel passive, and the same loop settles. Judged over 40 s of closed-loop behaviour."""
+    direct, run = quarter_peaks("configs/variants/section5_direct.toml", T, 20.0)
+    assert run.error is None or "not finite" in str(run.summary["error"])
+    assert direct[-1] > 1e6 * direct[0] or run.error is not None
+    scattered, run = quarter_peaks("configs/variants/section5_generalized.toml", T, 40.0,
+                                   WAVE_AS_GENERALIZED)
+    assert run.error is None
+    assert scattered[0] < 0.1                     # m/s: the step response of the handle
+    # decayed to the rounding floor (~1e-10 m/s) and stays there: no growth in the last 30 s
+    assert max(scattered[1:]) < 1e-6 * scattered[0]
+    assert run.summary["channel_passive"]
