@@ -22,7 +22,7 @@ def test_pd_against_scipy_lsim(fmu, hold, derivatives):
     assert np.array_equal(got[:, 2], f_env)  # the measured force is passed through
 
 
-def test_holds_differ(fmu):
+def test_holds_differ():
     """ZOH and FOH really are different schemes (so the two comparisons above are distinct)."""
     xdot_cmd, f_env = V.teleoperator_inputs(500, H, seed=3)
     zoh = V.teleoperator_reference(PD, xdot_cmd, f_env, H, "zoh")

@@ -1,10 +1,8 @@
 """`telecosim validate` and orchestrator.validate.run_validation: the table, the exit status,
 and robustness (a broken or wrong FMU is a FAIL row, never a traceback)."""
 
-import shutil
 import zipfile
 
-import pytest
 from click.testing import CliRunner
 
 from orchestrator import build as build_module
