@@ -1,0 +1,208 @@
+"""SSP 1.0 export and import (orchestrator.ssp).
+
+The round trip is checked three ways: the package follows the SSP 1.0 schemas and fmpy's
+independent SSP reader sees the config's components, connections and parameter values in it;
+the imported config validates to the same system; and it runs to bit-identical results (the
+same FMUs, the same plan: tolerance zero).
+"""
+
+import re
+import shutil
+import warnings
+import zipfile
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from orchestrator.cli import main
+from orchestrator.config import ConfigError
+from orchestrator.engine import run_plan
+from orchestrator.ssp import export_ssp, import_ssp, write_config
+from orchestrator.system import ConfigWarning, load_system, make_plan
+
+ROOT = Path(__file__).resolve().parent.parent
+SECTION5 = ROOT / "configs" / "section5.toml"
+EYE = ROOT / "configs" / "eye_surgery.toml"
+
+
+def system(path, *overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        return load_system(path, overrides)
+
+
+def summary(sys_):
+    """What makes two systems equivalent: FMUs, values, wiring, timing, recording, outputs."""
+    return {
+        "components": {n: (c.builtin or Path(c.path).read_bytes(), c.values)
+                       for n, c in sys_.components.items()},
+        "connections": [(c.source, c.target) for c in sys_.connections],
+        "timing": (sys_.start, sys_.stop, sys_.step, sys_.n_steps, sys_.method,
+                   sys_.loop_tolerance, sys_.loop_max_iterations),
+        "record": sys_.record,
+        "output": sys_.output_dir,
+        "other": {k: v for k, v in sys_.doc.data.items()
+                  if k not in ("components", "connections", "simulation")},
+    }
+
+
+def run(sys_):
+    plan = make_plan(sys_)
+    plan.instantiate()
+    try:
+        return run_plan(plan, progress=False)
+    finally:
+        plan.free()
+
+
+@pytest.fixture
+def roundtrip(fmus, tmp_path):
+    def make(config, *overrides, inline=False):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConfigWarning)
+            package = export_ssp(config, tmp_path / "system.ssp", overrides, inline=inline)
+        target = tmp_path / "imported.toml"
+        write_config(import_ssp(package, config_path=target), target)
+        return package, target
+
+    return make
+
+
+@pytest.mark.parametrize("inline", [False, True], ids=["ssv-files", "inline"])
+def test_exported_package_imports_back_to_an_equivalent_config(roundtrip, inline):
+    package, imported = roundtrip(EYE, inline=inline)
+    assert summary(system(imported)) == summary(system(EYE))
+
+
+def test_imported_config_runs_to_the_same_results(roundtrip):
+    overrides = ("simulation.stop=0.5",)
+    package, imported = roundtrip(SECTION5, *overrides)
+    original, again = run(system(SECTION5, *overrides)), run(system(imported))
+    assert original.error is None and again.error is None
+    assert again.data.tobytes() == original.data.tobytes()
+
+
+def test_package_follows_the_schema_and_fmpy_reads_it(roundtrip):
+    from fmpy.ssp.ssd import read_ssd
+
+    package, _ = roundtrip(SECTION5)
+    ssd = read_ssd(str(package), validate=True)  # validates the SSD and every .ssv
+    components = {c.name: c for c in ssd.system.elements}
+    expected = system(SECTION5)
+    assert set(components) == set(expected.components)
+    assert components["environment"].source == "resources/SpringDamper.fmu"
+    with zipfile.ZipFile(package) as archive:
+        assert "resources/SpringDamper.fmu" in archive.namelist()
+    values = {p.name: p.value for b in components["environment"].parameterBindings
+              for s in b.parameterValues for p in s.parameters}
+    assert {k: float(v) for k, v in values.items()} == expected.components["environment"].values
+    wired = [(c.startElement, c.startConnector, c.endElement, c.endConnector)
+             for c in ssd.system.connections]
+    assert wired == [(*c.source, *c.target) for c in expected.connections]
+
+
+def _edited_fmu(source, target, edit):
+    """A copy of an FMU with its modelDescription.xml edited."""
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            dst.writestr(item, edit(data) if item.filename == "modelDescription.xml" else data)
+
+
+@pytest.mark.filterwarnings("ignore::orchestrator.system.ConfigWarning")
+def test_an_fmu_that_is_not_a_component_is_extracted_beside_the_config(fmus, tmp_path):
+    foreign = tmp_path / "src" / "Foreign.fmu"
+    foreign.parent.mkdir()
+    _edited_fmu(fmus["SpringDamper"], foreign,  # another model: a different GUID
+                lambda xml: re.sub(rb'guid="[^"]+"', b'guid="{00000000-0000-0000-0000-000000000001}"', xml))
+    config = tmp_path / "src" / "one.toml"
+    config.write_text('[simulation]\nstop = 0.01\nstep = 0.001\n\n'
+                      '[components.env]\nfmu = "Foreign.fmu"\nk = 7.0\n')
+    package = export_ssp(config, tmp_path / "one.ssp")
+    target = tmp_path / "out" / "one.toml"
+    target.parent.mkdir()
+    data = import_ssp(package, config_path=target)
+    assert data["components"]["env"] == {"fmu": "one_fmus/Foreign.fmu", "k": 7.0}
+    assert (target.parent / "one_fmus" / "Foreign.fmu").read_bytes() == foreign.read_bytes()
+    write_config(data, target)
+    assert system(target).components["env"].values == {"k": 7.0}
+
+
+def test_an_unpacked_ssd_file_imports_with_its_fmus_in_place(roundtrip, tmp_path):
+    package, _ = roundtrip(SECTION5)
+    folder = tmp_path / "unpacked"
+    with zipfile.ZipFile(package) as archive:
+        archive.extractall(folder)
+    data = import_ssp(folder / "SystemStructure.ssd", config_path=tmp_path / "x.toml")
+    assert data["components"]["environment"]["fmu"] == "SpringDamper"
+    assert data["simulation"]["step"] == system(SECTION5).step
+
+
+def _rewrite_ssd(package, edit):
+    with zipfile.ZipFile(package) as archive:
+        items = {name: archive.read(name) for name in archive.namelist()}
+    items["SystemStructure.ssd"] = edit(items["SystemStructure.ssd"].decode()).encode()
+    with zipfile.ZipFile(package, "w") as archive:
+        for name, data in items.items():
+            archive.writestr(name, data)
+
+
+def test_without_the_annotation_the_step_comes_from_the_option_or_the_fmus(roundtrip, tmp_path):
+    package, _ = roundtrip(SECTION5)
+    _rewrite_ssd(package, lambda t: re.sub(r"<ssd:DefaultExperiment.*</ssd:DefaultExperiment>",
+                                           '<ssd:DefaultExperiment startTime="0.0" stopTime="1.0"/>',
+                                           t, flags=re.S))
+    assert import_ssp(package, step=0.002)["simulation"]["step"] == 0.002
+    # every telecosim FMU declares DefaultExperiment stepSize = 0.001
+    assert import_ssp(package)["simulation"] == {"start": 0.0, "stop": 1.0, "step": 0.001}
+
+
+def test_what_a_flat_config_cannot_express_is_a_clear_error(roundtrip):
+    package, _ = roundtrip(SECTION5)
+    _rewrite_ssd(package, lambda t: t.replace(
+        'endElement="hsi" endConnector="f_h"/>',
+        'endElement="hsi" endConnector="f_h"><ssc:LinearTransformation factor="2.0"/></ssd:Connection>'))
+    with pytest.raises(ConfigError, match="transformations are not supported") as info:
+        import_ssp(package)
+    assert "SystemStructure.ssd" in str(info.value) and info.value.line
+
+
+def test_a_model_exchange_fmu_is_a_clear_error(roundtrip, tmp_path):
+    package, _ = roundtrip(SECTION5)
+    member = "resources/SpringDamper.fmu"
+    with zipfile.ZipFile(package) as archive:
+        items = {name: archive.read(name) for name in archive.namelist()}
+    (tmp_path / "cs.fmu").write_bytes(items[member])
+    _edited_fmu(tmp_path / "cs.fmu", tmp_path / "me.fmu", lambda xml: re.sub(
+        rb"<CoSimulation [^>]*/>", b'<ModelExchange modelIdentifier="SpringDamper"/>', xml))
+    items[member] = (tmp_path / "me.fmu").read_bytes()
+    with zipfile.ZipFile(package, "w") as archive:
+        for name, data in items.items():
+            archive.writestr(name, data)
+    with pytest.raises(ConfigError, match="not an FMI 2.0 co-simulation FMU") as info:
+        import_ssp(package)
+    assert "environment" in str(info.value) or "SpringDamper.fmu" in str(info.value)
+
+
+def test_a_file_that_is_not_a_package_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.ssp"
+    bad.write_text("not a zip")
+    with pytest.raises(ConfigError, match="not an SSP package"):
+        import_ssp(bad)
+
+
+def test_cli_round_trip_and_errors(fmus, tmp_path):
+    runner = CliRunner()
+    package, config = tmp_path / "s5.ssp", tmp_path / "s5.toml"
+    result = runner.invoke(main, ["export-ssp", str(SECTION5), "-o", str(package),
+                                  "--set", "simulation.stop=0.5"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(main, ["import-ssp", str(package), "-o", str(config)])
+    assert result.exit_code == 0, result.output
+    assert "7 components" in result.output
+    assert system(config).stop == 0.5
+    result = runner.invoke(main, ["import-ssp", str(tmp_path / "missing.ssp")])
+    assert result.exit_code == 2 and "file not found" in result.output
+    assert "Traceback" not in result.output
+    shutil.rmtree(tmp_path / "s5_fmus", ignore_errors=True)
