@@ -127,5 +127,5 @@ def test_direct_force_reflection_diverges_where_scattering_stays_bounded(fmus, T
     assert run.error is None
     assert scattered[0] < 0.1                     # m/s: the step response of the handle
     # decays to the rounding floor (~1e-10 m/s) and stays there
-    assert scattered[3] <= scattered[1] < 1e-3 * scattered[0] and scattered[3] < 1e-6 * scattered[0]
+    assert max(scattered[1:]) < 1e-3 * scattered[0] and scattered[3] < 1e-6 * scattered[0]
     assert run.summary["channel_passive"]
