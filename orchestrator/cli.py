@@ -44,6 +44,11 @@ def build(names, force):
     for result in build_all(list(names) or None, force=force):
         state = "built" if result.rebuilt else "up to date"
         click.echo(f"{result.name:18s} {state:10s} {result.fmu}")
+    if not names:  # and the compiled master (orchestrator/engine)
+        from .engine.library import build_engine
+
+        path, rebuilt = build_engine(force=force)
+        click.echo(f"{'engine':18s} {'built' if rebuilt else 'up to date':10s} {path}")
 
 
 from .study.cli import study as _study  # noqa: E402  (registration of `telecosim study`)
