@@ -1,0 +1,187 @@
+"""Every config error class: a ConfigError naming the file, the key (and line) and a fix."""
+
+import re
+import warnings
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from orchestrator.cli import main
+from orchestrator.config import ConfigError, load_document
+from orchestrator.system import ConfigWarning, Interface, Port, _connections, load_system
+
+BASE = (Path(__file__).parent / "data" / "section5.toml").read_text()
+
+
+def write(tmp_path, text, name="system.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def error_of(tmp_path, text, overrides=()):
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConfigWarning)
+            load_system(path, overrides)
+    err = info.value
+    assert str(path) in str(err) and err.fix, str(err)
+    return err
+
+
+def replace(old, new, text=BASE):
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def line_of(text, fragment):
+    return next(n for n, line in enumerate(text.splitlines(), 1) if fragment in line)
+
+
+def test_base_config_is_valid(tmp_path):
+    system = load_system(write(tmp_path, BASE))
+    assert list(system.components) == ["human", "hsi", "scattering_l", "channel", "scattering_r",
+                                       "teleoperator", "environment"]
+    assert system.n_steps == 2000 and system.warnings == []
+
+
+def test_unknown_instance(tmp_path):
+    text = replace('"human.f_h -> hsi.f_h"', '"hand.f_h -> hsi.f_h"')
+    err = error_of(tmp_path, text)
+    assert err.key == "connections[0]" and "hand" in err.message
+    assert err.line == line_of(text, "hand.f_h")
+
+
+def test_unknown_fmu(tmp_path):
+    text = replace('fmu = "SpringDamper"', 'fmu = "SpringDampr"')
+    err = error_of(tmp_path, text)
+    assert err.key == "components.environment.fmu" and "SpringDampr" in err.message
+    assert "SpringDamper" in err.fix
+    assert err.line == line_of(text, "SpringDampr")
+
+
+def test_missing_fmu_file(tmp_path):
+    err = error_of(tmp_path, replace('fmu = "SpringDamper"', 'fmu = "nowhere/Env.fmu"'))
+    assert err.key == "components.environment.fmu" and "not found" in err.message
+
+
+def test_unknown_port(tmp_path):
+    text = replace('"hsi.x_m -> human.x_m"', '"hsi.position -> human.x_m"')
+    err = error_of(tmp_path, text)
+    assert err.key == "connections[1]" and "position" in err.message and "x_m" in err.fix
+
+
+def test_output_to_output(tmp_path):
+    err = error_of(tmp_path, replace('"hsi.x_m -> human.x_m"', '"hsi.x_m -> human.f_h"'))
+    assert err.key == "connections[1]" and "output to an output" in err.message
+
+
+def test_input_to_input(tmp_path):
+    err = error_of(tmp_path, replace('"hsi.x_m -> human.x_m"', '"hsi.f_h -> human.x_m"'))
+    assert err.key == "connections[1]" and "input to an input" in err.message
+
+
+def test_input_to_output_names_the_reversed_connection(tmp_path):
+    err = error_of(tmp_path, replace('"hsi.x_m -> human.x_m"', '"human.x_m -> hsi.x_m"'))
+    assert err.key == "connections[1]" and "hsi.x_m -> human.x_m" in err.fix
+
+
+def test_unit_mismatch(tmp_path):
+    text = replace('"hsi.x_m -> human.x_m"', '"hsi.x_m -> human.xdot_m"')
+    text = replace('"hsi.xdot_m -> human.xdot_m"', '"hsi.xdot_m -> human.x_m"', text)
+    err = error_of(tmp_path, text)
+    assert err.key == "connections[1]" and "unit mismatch" in err.message and "m/s" in err.message
+
+
+def test_type_mismatch(tmp_path):
+    """No shipped FMU has a non-Real port: check the rule on a made-up interface."""
+    doc = load_document(write(tmp_path, 'connections = ["a.n -> b.x"]\n'))
+
+    class Fake:
+        def __init__(self, ports):
+            self.interface = Interface("Fake", {p.name: p for p in ports})
+
+    components = {"a": Fake([Port("n", "Integer", "output", None, 0, 0)]),
+                  "b": Fake([Port("x", "Real", "input", None, 0, 0.0)])}
+    with pytest.raises(ConfigError) as info:
+        _connections(doc, components)
+    assert info.value.key == "connections[0]" and "type mismatch" in info.value.message
+
+
+def test_two_sources_for_one_input(tmp_path):
+    text = replace('"scattering_l.f_m -> hsi.f_m",', '"scattering_l.f_m -> hsi.f_m",\n  "human.f_h -> hsi.f_m",')
+    err = error_of(tmp_path, text)
+    assert err.key == "connections[5]" and "two sources" in err.message
+    assert "connections[4]" in err.message
+
+
+def test_unconnected_input_warns_and_uses_the_start_value(tmp_path):
+    text = replace('  "hsi.x_m -> human.x_m",\n', "")
+    with pytest.warns(ConfigWarning, match=r"human\.x_m is not connected; its start value 0\.0"):
+        system = load_system(write(tmp_path, text))
+    assert len(system.warnings) == 1 and "human.x_m" in system.warnings[0]
+
+
+def test_explicit_start_value_silences_the_warning(tmp_path):
+    system = load_system(write(tmp_path, BASE))   # channel.d is unconnected but set (d = 0.0)
+    assert system.warnings == []
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("simulation.step", "0.0", "> 0"),
+    ("simulation.step", "-0.001", "> 0"),
+    ("simulation.stop", "0.0", "later than start"),
+    ("simulation.stop", "2.0005", "whole number of steps"),
+    ("simulation.start", "nan", "finite"),
+    ("simulation.method", '"newton"', "unknown method"),
+    ("simulation.loop_max_iterations", "0", ">= 1"),
+    ("components.environment.k", "inf", "finite"),
+    ("components.environment.k", '"stiff"', "must be a number"),
+    ("components.human.profile", "3", "must be a string"),
+    ("components.human.n_sines", "2.5", "must be an integer"),
+    ("components.environment.stiffness", "1.0", "not a variable"),
+    ("components.environment.f_e", "1.0", "an output"),
+])
+def test_bad_numbers_and_parameters(tmp_path, key, value, words):
+    err = error_of(tmp_path, BASE, [f"{key}={value}"])
+    assert err.key == key and words in err.message, str(err)
+
+
+def test_non_finite_parameter_in_the_file_names_the_line(tmp_path):
+    text = replace("k = 500.0", "k = nan")
+    err = error_of(tmp_path, text)
+    assert err.key == "components.environment.k" and err.line == line_of(text, "k = nan")
+
+
+def test_unknown_simulation_key(tmp_path):
+    err = error_of(tmp_path, replace("step = 0.001", "step = 0.001\nstpo = 3"))
+    assert err.key == "simulation.stpo" and "step" in err.fix
+
+
+def test_scattering_pair_must_share_M(tmp_path):
+    text = BASE.replace("b11 = 76.51", "b11 = 75.0", 2).replace("b11 = 75.0", "b11 = 76.51", 1)
+    err = error_of(tmp_path, text)
+    assert err.key == "components.scattering_r.b11" and "share M" in err.message
+    err = error_of(tmp_path, BASE, ['components.scattering_r.mode="wave"'])
+    assert err.key == "components.scattering_r.mode"
+
+
+def test_unknown_record_signal(tmp_path):
+    err = error_of(tmp_path, BASE + '\n[record]\nsignals = ["hsi.xdot_m", "hsi.speed"]\n')
+    assert err.key == "record.signals" and "speed" in err.message
+
+
+def test_cli_prints_the_error_without_traceback(tmp_path):
+    path = write(tmp_path, replace('fmu = "SpringDamper"', 'fmu = "SpringDampr"'))
+    result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert "[components.environment.fmu]" in result.output and "Traceback" not in result.output
+    assert re.search(rf"{re.escape(str(path))}:\d+:", result.output)
+    assert not (tmp_path / "out").exists()
+
+
+def test_override_error_has_no_line(tmp_path):
+    err = error_of(tmp_path, BASE, ["components.environment.k=-inf"])
+    assert err.line is None and err.key == "components.environment.k"
