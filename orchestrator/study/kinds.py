@@ -25,8 +25,9 @@ co-simulation only through their public APIs (:func:`orchestrator.analysis.from_
     or ``"multisine"``: the Human's multisine frequencies), ``t_from`` (start of the impedance
     fit, s; default half the run), ``settling`` (``{signal, band}``: the last time the signal
     is farther than ``band * max |signal - final|`` from its final value), ``design``
-    (``{class, bounds}``: points whose ``scattering_l`` is ``mode = "generalized"`` first get the
-    certified optimum of ``B`` and ``theta`` for their own config, in both scattering blocks).
+    (``{class, bounds}``, defaults from the config's ``[optimize]``: points whose
+    ``scattering_l`` is ``mode = "generalized"`` first get the certified optimum of ``B`` and
+    ``theta`` for their own config, in both scattering blocks), ``engine`` (co-simulation engine).
     Outputs ``peak_force``, ``channel_energy_final``, ``channel_energy_min``,
     ``channel_energy_max``, ``sim_error`` (None when the run completed), ``sim_time``
     (simulated seconds), optional ``settling_time``, ``Zh_w``, ``Zh_abs``, ``Zh_phase_deg``,
@@ -48,7 +49,8 @@ COSIM_OPTIONS = {"force", "impedance_at", "t_from", "settling", "design", "engin
 def _case(config, path=None):
     from ..analysis.from_config import load_case
 
-    return load_case(Document(data=config, path=path))
+    text = path.read_text(encoding="utf-8") if path else ""
+    return load_case(Document(data=config, path=path, text=text))
 
 
 def _supply(case, method):
@@ -155,12 +157,12 @@ def _with_optimum(config, design):
     from .definition import apply_point
 
     case = _case(config)
-    best = certified_optimum(case.env, case.T, design.get("class", "symmetric"),
-                             design.get("bounds", "signed"), case.optimize["b_max"], case.grid,
-                             _supply(case, "sweep"))
-    values = {"mode": "generalized", "b11": best.B[0, 0], "b12": best.B[0, 1],
-              "b21": best.B[1, 0], "b22": best.B[1, 1], "theta": best.theta}
-    return apply_point(config, {f"components.{block}.{key}": float(value)
+    best = certified_optimum(case.env, case.T, design.get("class", case.optimize["class"]),
+                             design.get("bounds", case.optimize["bounds"]),
+                             case.optimize["b_max"], case.grid, _supply(case, "sweep"))
+    values = {"mode": "generalized", "b11": float(best.B[0, 0]), "b12": float(best.B[0, 1]),
+              "b21": float(best.B[1, 0]), "b22": float(best.B[1, 1]), "theta": float(best.theta)}
+    return apply_point(config, {f"components.{block}.{key}": value
                                 for block in ("scattering_l", "scattering_r")
                                 for key, value in values.items()}), best.J
 

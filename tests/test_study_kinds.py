@@ -1,0 +1,108 @@
+"""The built-in study tasks on the shipped configs: the Fig. 7/8 study (small variant) on a
+LocalCluster against a serial loop over the optimizer, evaluate_cost, and the co-simulation."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from orchestrator.cli import main
+from orchestrator.config import load_document
+from orchestrator.study import load_results, load_study, run_study
+from orchestrator.study.plots import heatmap_data
+from orchestrator.spec import ROOT
+
+SMALL = ROOT / "configs" / "studies" / "fig7_fig8_small.toml"
+MSD = ROOT / "configs" / "msd.toml"
+EYE = ROOT / "configs" / "eye_surgery.toml"
+
+
+def certified(b, k, cls, bounds):
+    """The optimizer called directly on msd.toml with b and k set (the serial reference)."""
+    from orchestrator.analysis.from_config import load_case
+    from orchestrator.optimize import certified_optimum
+
+    case = load_case(load_document(MSD, [f"components.environment.b={b!r}",
+                                         f"components.environment.k={k!r}"]))
+    return certified_optimum(case.env, case.T, cls, bounds, case.optimize["b_max"], case.grid).J
+
+
+def test_fig7_fig8_small_matches_serial_loop_and_draws_heat_maps(tmp_path):
+    """3 x 3 on a LocalCluster of 2 processes through the CLI: every J bit-identical to a
+    serial loop over the optimizer; four heat maps covering the whole grid."""
+    out = tmp_path / "fig"
+    result = CliRunner().invoke(main, ["study", str(SMALL), "--out", str(out), "--workers", "2",
+                                       "--batch-size", "2", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    frame = load_results(out)
+    assert len(frame) == 9 and set(frame.status) == {"ok"}
+    for row in frame.itertuples():
+        for cls in ("diagonal", "symmetric"):
+            for bounds in ("nonneg", "signed"):
+                assert getattr(row, f"J_{cls}_{bounds}") == certified(row.b, row.k, cls, bounds)
+    study = load_study(SMALL)
+    names = ["fig7_D_nonneg.png", "fig8_R_nonneg.png", "fig7_D_signed.png", "fig8_R_signed.png"]
+    assert [spec["file"] for spec in study.plots] == names
+    for spec in study.plots:
+        assert (out / spec["file"]).stat().st_size > 0
+        data = heatmap_data(study, frame, spec)
+        assert data.x.tolist() == np.linspace(100.0, 2000.0, 3).tolist()
+        assert data.y.tolist() == np.linspace(2000.0, 20000.0, 3).tolist()
+        assert np.isfinite(data.z).all()
+
+
+def test_evaluate_cost_equals_the_cost_function(tmp_path):
+    from orchestrator.analysis.cost import cost
+    from orchestrator.analysis.from_config import load_case
+
+    M = [[2.0, 1.0], [-0.5, 0.8]]
+    path = tmp_path / "cost.toml"
+    path.write_text(f"""
+[study]
+base = {json.dumps(str(MSD))}
+[[parameter]]
+name = "k"
+path = "components.environment.k"
+values = [2000.0, 8000.0]
+[task]
+kind = "evaluate_cost"
+M = {M}
+""")
+    run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
+    frame = load_results(tmp_path / "out")
+    for row in frame.itertuples():
+        case = load_case(load_document(MSD, [f"components.environment.k={row.k!r}"]))
+        assert row.J == float(cost(np.array(M), case.env, case.grid, case.T))
+        assert row.M == M
+
+
+def test_cosim_metrics_equal_a_direct_simulation(tmp_path):
+    """Two delays x wave variables: the stored metrics are those of simulate() itself."""
+    from orchestrator.simulate import simulate
+
+    path = tmp_path / "cosim.toml"
+    path.write_text(f"""
+[study]
+base = {json.dumps(str(EYE))}
+base_set = ["simulation.stop=0.5"]
+[[parameter]]
+name = "T"
+paths = ["components.channel.T1", "components.channel.T2"]
+factor = 0.5
+values = [0.02, 0.04]
+[task]
+kind = "cosim"
+impedance_at = [10.0]
+""")
+    run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
+    frame = load_results(tmp_path / "out")
+    assert set(frame.status) == {"ok"}, frame.error.tolist()
+    for row in frame.itertuples():
+        half = row.T / 2
+        direct = simulate(EYE, ["simulation.stop=0.5", f"components.channel.T1={half!r}",
+                                f"components.channel.T2={half!r}"], progress=False)
+        assert row.peak_force == float(np.max(np.abs(direct["environment.f_e"])))
+        assert row.channel_energy_final == float(direct["E:channel"][-1])
+        assert row.sim_error is None and row.sim_time == pytest.approx(0.5, abs=1e-12)
+        assert len(row.Zh_abs) == 1
