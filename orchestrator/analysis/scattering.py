@@ -177,22 +177,28 @@ def scattering_matrix(B, Pe, cond_max: float = COND_MAX, theta: float | None = N
 def verify(s: Scattering, Pe: np.ndarray, tol: float = VERIFY_TOL) -> None:
     """Check eq. (4) (``W`` diagonal), ``a > 0 > c`` and eq. (6) ``M^T W M = P_e``.
 
+    The residuals are backward errors: ``|W_12| <= tol |W|`` and
+    ``|M^T W M - P_e| <= tol |M|^2 |W|`` (max-norms). For a well-conditioned ``B`` the second is
+    ``tol |P_e|``; for a nearly singular one the forward error of ``P_e`` grows like
+    ``cond(B)^2`` times the rounding unit, whatever the algorithm, and the guard
+    :data:`COND_MAX` bounds it.
+
     Raises
     ------
     ScatteringError
-        When a relative residual exceeds ``tol`` times the condition number of ``B``.
+        When a residual exceeds its bound.
     """
     W = s.W
     scale = np.max(np.abs(W))
-    bound = tol * max(1.0, float(condition(s.B)))
-    if abs(W[0, 1]) > bound * scale or abs(W[1, 0]) > bound * scale:
+    if abs(W[0, 1]) > tol * scale or abs(W[1, 0]) > tol * scale:
         raise ScatteringError(f"eq. (4) not satisfied: W = {W.tolist()}")
     if not W[0, 0] > 0 > W[1, 1]:
         raise ScatteringError(f"theta is not the channel-passive root: W = {W.tolist()}")
     Wd = np.diag(np.diag(W))
-    residual = np.max(np.abs(s.M.T @ Wd @ s.M - Pe)) / np.max(np.abs(Pe))
+    residual = np.max(np.abs(s.M.T @ Wd @ s.M - Pe))
+    bound = tol * max(np.max(np.abs(Pe)), np.max(np.abs(s.M)) ** 2 * scale)
     if residual > bound:
-        raise ScatteringError(f"eq. (6) not satisfied: |M^T W M - P_e| / |P_e| = {residual:.3g}")
+        raise ScatteringError(f"eq. (6) not satisfied: |M^T W M - P_e| = {residual:.3g} > {bound:.3g}")
 
 
 def wave_variables(b: float) -> tuple[np.ndarray, float]:

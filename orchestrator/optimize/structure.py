@@ -126,4 +126,4 @@ def b_from_phi(phi: float, Pe, cls: str, bounds: str, b_max: float) -> np.ndarra
         if bounds == "nonneg":  # make G_12 = m11 m12 / dot - t n1 n2 >= 0 (n1 n2 < 0 here)
             t = max(0.0, -m1[0] * m1[1] / (dot * abs(n[0] * n[1]))) + tau
         B = _sqrtm_spd(np.outer(m1, m1) / dot + t * np.outer(w, w))
-    return B * (b_max / np.max(np.abs(B)))
+    return np.clip(B * (b_max / np.max(np.abs(B))), -b_max, b_max)  # clip: rounding only

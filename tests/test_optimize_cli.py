@@ -1,0 +1,63 @@
+"""`telecosim analyze` and `telecosim optimize` on the shipped configs."""
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+from orchestrator.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+SECTION5 = str(ROOT / "configs" / "section5.toml")
+EYE = str(ROOT / "configs" / "eye_transparency.toml")
+
+
+def run(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def test_analyze_section5(tmp_path):
+    result = run("analyze", SECTION5, "--out", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    data = json.loads((tmp_path / "analysis.json").read_text())
+    assert {"delta_e", "eps_e", "P_B", "theta_deg", "M", "J", "poles_in_band", "stable"} <= set(data)
+    assert data["delta_e"] == 20.0 or abs(data["delta_e"] - 20.0) < 1e-12
+    assert round(data["theta_deg"], 2) == -80.36 and data["theta_satisfies_eq4"]
+    assert data["poles_in_band"] == [0.0]                       # the spring's pole at w = 0
+    assert data["stability"]["verdict"] == "marginal"            # eps_e + delta_l = 0 + 0
+    assert (tmp_path / "analysis_bode.png").stat().st_size > 0
+
+
+def test_optimize_section5_and_apply(tmp_path):
+    result = run("optimize", SECTION5, "--out", str(tmp_path), "--class", "diagonal", "--bounds", "nonneg",
+                 "--seed", "3", "--set", "optimize.iterations=30", "--set", "optimize.restarts=1", "--apply")
+    assert result.exit_code == 0, result.output
+    data = json.loads((tmp_path / "optimum.json").read_text())
+    assert {"class", "bounds", "B", "theta_deg", "M", "J", "T", "grid", "stable"} <= set(data)
+    assert data["class"] == "diagonal" and data["B"][0][1] == 0.0 and data["swarm"]["seed"] == 3
+    applied = tomllib.loads((tmp_path / "section5_optimized.toml").read_text())
+    for name in ("scattering_l", "scattering_r"):
+        table = applied["components"][name]
+        assert np.allclose([[table["b11"], table["b12"]], [table["b21"], table["b22"]]], data["B"], rtol=0, atol=0)
+        assert table["theta"] == data["theta"]
+    assert applied["optimize"]["iterations"] == 30                # the --set overrides are kept
+    # the applied config analyses to the same J
+    again = run("analyze", str(tmp_path / "section5_optimized.toml"), "--out", str(tmp_path / "a"))
+    assert again.exit_code == 0
+    assert abs(json.loads((tmp_path / "a" / "analysis.json").read_text())["J"] / data["J"] - 1) < 1e-12
+
+
+def test_eye_family_runs(tmp_path):
+    result = run("analyze", EYE, "--out", str(tmp_path), "--set", "grid.n=400")
+    assert result.exit_code == 0, result.output
+
+
+def test_bad_input_is_a_clear_error(tmp_path):
+    for override, key in (("grid.n=1001", "[grid.n]"), ("optimize.class=round", "[optimize.class]"),
+                          ("components.environment.q=1", "[components.environment.q]"),
+                          ("components.channel.T1=-1", "[components.channel.T1]")):
+        result = CliRunner().invoke(main, ["analyze", SECTION5, "--out", str(tmp_path), "--set", override])
+        assert result.exit_code == 2, (override, result.output)
+        assert key in result.output and "Fix:" in result.output and "Traceback" not in result.output
