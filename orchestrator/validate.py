@@ -21,7 +21,6 @@ import os
 import re
 import shutil
 import sys
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -83,39 +82,32 @@ class Fmu:
 class Instance:
     """One FMI 2.0 co-simulation instance with name-based access and a message log.
 
-    ``messages`` collects ``(status, category, text)`` of everything the FMU logs. An FMI
+    ``messages`` collects what the FMU logs, as ``"[STATUS] text"`` strings. The logger is
+    the process-wide router of :mod:`orchestrator.plan` (fmpy's native logger proxy keeps one
+    target for the whole process, so every instance must go through the same one). An FMI
     call that returns fmi2Error raises ``fmpy.fmi1.FMICallException``.
     """
 
     def __init__(self, fmu: Fmu, name: str):
-        from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
-        from fmpy.logging import addLoggerProxy
+        from fmpy.fmi2 import FMU2Slave
+
+        from .plan import _callbacks
 
         self.fmu = fmu
-        self.messages: list[tuple[int, str, str]] = []
+        self.messages: list[str] = []
         self.time = 0.0
-        self._logger = fmi2CallbackLoggerTYPE(self._log)  # kept alive with the instance
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = self._logger
-        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        addLoggerProxy(byref(self._callbacks))
         cwd = os.getcwd()
         try:
             self.slave = FMU2Slave(guid=fmu.description.guid, unzipDirectory=fmu.unzip_dir,
                                    modelIdentifier=fmu.name, instanceName=name)
         finally:  # fmpy leaves the library folder as working directory when loading fails
             os.chdir(cwd)
+        self._callbacks = _callbacks(self.messages)  # kept alive with the instance
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=False)
 
-    def _log(self, env, instance, status, category, message):
-        self.messages.append((status, category.decode(errors="replace"),
-                              message.decode(errors="replace")))
-
     def errors(self) -> list[str]:
-        """Texts of the messages logged with status fmi2Error (3) or worse."""
-        return [text for status, _, text in self.messages if status >= 3]
+        """Texts of the messages logged with status fmi2Error or fmi2Fatal."""
+        return [m.split("] ", 1)[1] for m in self.messages if m.startswith(("[ERROR]", "[FATAL]"))]
 
     def initialize(self, parameters: dict | None = None, start: float = 0.0):
         """setupExperiment, enter initialisation, set ``parameters``, exit initialisation."""
@@ -166,7 +158,14 @@ class Instance:
 
     def close(self):
         self.slave.terminate()
+        self.free()
+
+    def free(self):
+        """Free the instance (in any state) and stop routing its messages."""
+        from .plan import _ROUTES
+
         self.slave.freeInstance()
+        _ROUTES.pop(id(self.messages), None)
 
 
 @dataclass
@@ -359,7 +358,7 @@ def bad_parameter_result(path, parameters: dict) -> tuple[bool, list[str]]:
         except FMICallException as exc:
             failed = exc.status >= 3
         errors = inst.errors()
-        inst.slave.freeInstance()
+        inst.free()
     return failed, errors
 
 
