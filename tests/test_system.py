@@ -1,0 +1,153 @@
+"""The wired graph: feedthrough components, tearing, step order, and no hidden delay."""
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.plan import Get, Set, SolveLoop
+from orchestrator.results import channel_group, power_ports
+from orchestrator.simulate import simulate
+from orchestrator.system import (feedthrough_graph, is_loop, load_system, make_plan,
+                                 strongly_connected, tear)
+
+DATA = Path(__file__).parent / "data"
+SECTION5 = DATA / "section5.toml"
+DIRECT = Path(__file__).parent.parent / "configs" / "variants" / "section5_direct.toml"
+LOOP = {"scattering_l.u_l", "channel.u_r", "channel.v_l", "scattering_r.xdot_s",
+        "scattering_r.v_r", "teleoperator.xdot_s", "teleoperator.f_e", "environment.f_e"}
+
+
+def loops(system):
+    nodes, edges = feedthrough_graph(system)
+    return [c for c in strongly_connected(nodes, edges) if is_loop(c, edges)], edges
+
+
+def test_section5_is_one_algebraic_loop():
+    """The channel declares u_r(u_l) and v_l(v_r) feedthrough (needed for T = 0), so the
+    scattering blocks, channel, teleoperator and environment form one loop at every step."""
+    found, edges = loops(load_system(SECTION5))
+    assert len(found) == 1
+    assert {f"{i}.{v}" for i, v in found[0]} == LOOP
+    torn = tear(found[0], edges)
+    assert len(torn) == 2   # one per cycle: the wave cycle and the environment cycle
+
+
+def test_gauss_seidel_order_follows_the_dependencies():
+    system = load_system(SECTION5)
+    plan = make_plan(system)
+    names = [i.name for i in plan.instances]
+    described = []
+    for op in plan.point:
+        if isinstance(op, SolveLoop):
+            described.append(("loop", None))
+        else:
+            described.append((type(op).__name__, names[op.instance]))
+    # HSI outputs are states: read first; the human's force then depends on them
+    assert described[:3] == [("Get", "hsi"), ("Set", "human"), ("Get", "human")]
+    loop_at = described.index(("loop", None))
+    assert ("Get", "scattering_l") in described[loop_at + 1:]           # f_m after the loop
+    assert described[-1] == ("Set", "hsi")                               # f_h and f_m
+    (solve,) = [op for op in plan.point if isinstance(op, SolveLoop)]
+    assert set(solve.signals) == LOOP and len(solve.unknowns) == len(solve.computed) == 2
+    assert all(isinstance(sub, (Get, Set)) for sub in solve.ops)
+
+
+def test_jacobi_reads_everything_then_sets_everything():
+    system = load_system(SECTION5, ['simulation.method="jacobi"'])
+    plan = make_plan(system)
+    kinds = [type(op) for op in plan.point]
+    assert SolveLoop not in kinds
+    first_set = kinds.index(Set)
+    assert all(k is Get for k in kinds[:first_set]) and all(k is Set for k in kinds[first_set:])
+
+
+def test_direct_force_reflection_has_no_loop():
+    found, _ = loops(load_system(DIRECT))
+    assert found == []
+
+
+def test_tearing_on_small_graphs():
+    a, b, c = ("x", "a"), ("x", "b"), ("x", "c")
+    # two cycles through b: a <-> b, b <-> c; tearing b alone breaks both
+    edges = {a: [b], b: [a, c], c: [b]}
+    (comp,) = strongly_connected([a, b, c], edges)
+    assert sorted(comp) == [a, b, c] and tear(comp, edges) == [b]
+    # a self-loop is a loop, a lone node is not
+    assert is_loop([a], {a: [a]}) and not is_loop([a], {a: []})
+    # order: sources first, ties by position
+    assert strongly_connected([c, b, a], {a: [], b: [a], c: []}) == [[c], [b], [a]]
+
+
+def test_power_ports_and_channel_of_section5():
+    system = load_system(SECTION5)
+    names = [p.name for p in power_ports(system)]
+    assert names == ["hsi.xdot_m*human.f_h", "hsi.xdot_m*scattering_l.f_m",
+                     "scattering_r.xdot_s*teleoperator.f_e", "teleoperator.xdot_s*environment.f_e"]
+    assert channel_group(system) == {"scattering_l", "channel", "scattering_r"}
+
+
+CHAIN = """
+connections = [
+  "human.xdot_d -> scattering_l.xdot_m",
+  "scattering_l.u_l -> scattering_r.u_r",
+  "scattering_r.v_r -> scattering_l.v_l",
+]
+[simulation]
+stop = 0.05
+step = 0.001
+method = "{method}"
+[components.human]
+fmu = "Human"
+profile = "ramp"
+amplitude = 0.01
+duration = 1.0
+t_start = 0.0105
+x_m = 0.0
+xdot_m = 0.0
+[components.scattering_l]
+fmu = "ScatteringLeft"
+b11 = 76.51
+b12 = -2.8
+b21 = -2.8
+b22 = 4.28
+theta = -1.4025422086044537
+[components.scattering_r]
+fmu = "ScatteringRight"
+b11 = 76.51
+b12 = -2.8
+b21 = -2.8
+b22 = 4.28
+theta = -1.4025422086044537
+f_e = 0.0
+[record]
+signals = ["human.xdot_d", "scattering_r.xdot_s", "scattering_l.f_m"]
+"""
+
+
+def chain(tmp_path, method):
+    path = tmp_path / f"chain_{method}.toml"
+    path.write_text(CHAIN.format(method=method))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(path, engine="python")
+
+
+def test_no_hidden_delay_through_a_chain_of_static_fmus(fmus, tmp_path):
+    """A velocity step (the ramp's start, between t = 0.010 and 0.011) through M and M^-1 back
+    to back (a static algebraic loop) arrives at the teleoperator side in the same step."""
+    result = chain(tmp_path, "gauss-seidel")
+    sent, arrived = result["human.xdot_d"], result["scattering_r.xdot_s"]
+    assert np.flatnonzero(sent)[0] == 11
+    assert np.flatnonzero(np.abs(arrived) > 1e-12)[0] == 11
+    # equal up to the loop tolerance (1e-10 on the tears' relative residual, times the
+    # conditioning of M): 2e-11 measured
+    np.testing.assert_allclose(arrived, sent, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(result["scattering_l.f_m"], 0.0, atol=1e-9)
+
+
+def test_jacobi_delays_each_connection_by_a_step(fmus, tmp_path):
+    result = chain(tmp_path, "jacobi")
+    arrived = result["scattering_r.xdot_s"]
+    assert np.flatnonzero(np.abs(arrived) > 1e-12)[0] > 11
