@@ -100,6 +100,11 @@ def integrate(times: np.ndarray, power: np.ndarray) -> np.ndarray:
 
 def energies(system, names: list, times: np.ndarray, data: np.ndarray) -> dict:
     """``{"E:<port>": E(t)}`` for every power port, and ``"E:channel"`` when there is one."""
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run: inf/nan energies
+        return _energies(system, names, times, data)
+
+
+def _energies(system, names, times, data) -> dict:
     column = {n: data[:, k] for k, n in enumerate(names)}
     group = channel_group(system)
     out, channel = {}, None

@@ -1,0 +1,108 @@
+"""The Python reference master: determinism, failures, results files, engines agreeing."""
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from orchestrator.cli import main
+from orchestrator.plan import LoopError
+from orchestrator.results import read
+from orchestrator.simulate import SimulationError, engine_runner, simulate
+
+SECTION5 = Path(__file__).parent / "data" / "section5.toml"
+SHORT = ["simulation.stop=0.5"]
+
+
+def run(overrides=(), **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(SECTION5, [*SHORT, *overrides], **kwargs)
+
+
+def test_same_config_gives_identical_results(fmus):
+    a, b = run(engine="python"), run(engine="python")
+    assert a.names == b.names and a.data.shape == (501, len(a.names))
+    assert np.array_equal(a.data, b.data) and np.array_equal(a.times, b.times)
+    assert a.summary["config_sha256"] == b.summary["config_sha256"]
+
+
+def test_compiled_engine_agrees_exactly(fmus):
+    runner, name = engine_runner("auto")
+    if name != "compiled":
+        pytest.skip("orchestrator.engine is not available")
+    python, compiled = run(engine="python"), run(engine="compiled")
+    assert np.array_equal(python.data, compiled.data)
+
+
+def test_loop_that_does_not_converge_names_its_signals(fmus):
+    with pytest.raises(SimulationError) as info:
+        run(["simulation.loop_tolerance=1e-300", "simulation.loop_max_iterations=1"], engine="python")
+    assert isinstance(info.value.result.error, LoopError)
+    message = str(info.value)
+    assert "did not converge" in message and "channel.u_r" in message and "environment.f_e" in message
+    assert "at t = " in message
+
+
+def test_bad_parameter_value_names_instance_and_fmu_message(fmus):
+    with pytest.raises(SimulationError) as info:
+        run(["components.environment.k=-1.0"], engine="python")
+    message = str(info.value)
+    assert "instance 'environment'" in message and "fmi2ExitInitializationMode" in message
+    assert "parameter k = -1 is invalid" in message and "[components.environment]" in message
+    assert len(info.value.result.times) == 0
+
+
+DIVERGING = ["components.channel.T1=0.0", "components.channel.T2=0.0",
+             "components.environment.b=2000.0", "simulation.stop=2.0"]
+
+
+def test_run_time_failure_keeps_the_rows_before_it(fmus, tmp_path):
+    """b = 2000 N s/m against the 0.5 kg HSI, which holds f_m over a step, is an explicit
+    coupling with gain h b / m_d = 4 > 2: it diverges until an input overflows to inf, which
+    the channel rejects (fmi2SetReal error). Everything computed before is written."""
+    result = CliRunner().invoke(main, ["run", str(SECTION5), "--out", str(tmp_path), "--engine", "python",
+                                       "--no-plots", *sum((["--set", o] for o in DIVERGING), [])])
+    assert result.exit_code == 1
+    assert "not finite" in result.output and "instance '" in result.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert 0 < summary["steps"] < summary["planned_steps"] == 2000
+    frame = read(tmp_path)
+    assert len(frame) == summary["steps"] + 1
+    assert np.all(np.isfinite(frame["time"]))
+
+
+def test_cli_run_writes_results_with_units(fmus, tmp_path):
+    result = CliRunner().invoke(main, ["run", str(SECTION5), "--out", str(tmp_path), "--engine", "python",
+                                       "--set", "simulation.stop=0.2"])
+    assert result.exit_code == 0, result.output
+    for name in ("results.csv", "results.parquet", "summary.json", "traces.png", "energy.png"):
+        assert (tmp_path / name).is_file(), name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["steps"] == 200 and summary["real_time_factor"] > 0
+    assert {"config_sha256", "wall_time_s", "energy_J", "loops"} <= set(summary)
+    assert "channel" in summary["energy_J"]
+    frame = read(tmp_path)
+    assert frame.attrs["units"]["hsi.xdot_m"] == "m/s" and frame.attrs["units"]["E:channel"] == "J"
+    csv = np.genfromtxt(tmp_path / "results.csv", delimiter=",", names=True)
+    assert np.array_equal(csv["time"], frame["time"].to_numpy())   # 17 digits: exact round trip
+
+
+def test_environment_energy_matches_its_storage_and_dissipation(fmus):
+    """E(t) through teleoperator -> environment against the spring-damper's own energy balance:
+    1/2 k x^2 + integral b v^2 dt (trapezoidal both, so agreement to O(h^2))."""
+    result = run(["simulation.stop=2.0", 'record.signals=["environment.x_e"]'], engine="python")
+    v, x, t = result["teleoperator.xdot_s"], result["environment.x_e"], result.times
+    dissipated = np.concatenate([[0.0], np.cumsum(0.5 * 20.0 * (v[1:] ** 2 + v[:-1] ** 2) * np.diff(t))])
+    balance = 0.5 * 500.0 * x ** 2 + dissipated
+    energy = result["E:teleoperator.xdot_s*environment.f_e"]
+    assert np.max(np.abs(energy - balance)) < 1e-4 * np.max(np.abs(balance))
+
+
+def test_dataframe_api(fmus):
+    frame = run(engine="python").dataframe()
+    assert frame.index.name == "time" and "scattering_l.f_m" in frame and "E:channel" in frame
+    assert frame.attrs["units"]["scattering_l.f_m"] == "N"
