@@ -189,10 +189,10 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
         Bit-identical to the Python master's. Never raises for an FMU or loop failure: it is
         returned in ``Trace.error`` (with the rows completed before it).
     """
-    from tqdm import tqdm
-
     if progress is None:
         progress = sys.stderr.isatty()
+    if progress:
+        from tqdm import tqdm
     lib = _library()
     tables = _Tables(plan)
     struct = tables.struct(plan)
@@ -203,24 +203,26 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
         raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
     values = np.array(plan.initial, dtype=np.float64, copy=True)
     stats = (_LoopStats * max(1, len(tables.loops)))()
-    began = _time.perf_counter()
     engine = lib.engine_new(ctypes.byref(struct), values.ctypes.data, stats)
     if not engine:
         raise MemoryError("the compiled master could not allocate its run state")
-    bar = tqdm(total=plan.n_steps, disable=not progress, unit="step", mininterval=0.5)
+    began = _time.perf_counter()  # the stepping loop, as in the Python master
+    bar = tqdm(total=plan.n_steps, unit="step", mininterval=0.5) if progress else None
     try:
         code, done = ENGINE_OK, 0
         while code == ENGINE_OK and done < plan.n_steps + 1:
             code = lib.engine_advance(engine, done + CHUNK, out.ctypes.data)
             done = lib.engine_rows(engine)
-            bar.update(min(done, plan.n_steps) - bar.n)
+            if bar is not None:
+                bar.update(min(done, plan.n_steps) - bar.n)
         error = None
         if code != ENGINE_OK:
             details = _Error()
             lib.engine_error(engine, ctypes.byref(details))
             error = _error(plan, tables, details)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         lib.engine_free(engine)
     wall = _time.perf_counter() - began
     loop_stats = [{"signals": list(op.signals), "tears": len(op.unknowns),
