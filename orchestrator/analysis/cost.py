@@ -74,6 +74,7 @@ class Prepared:
     Ze: np.ndarray       # (F, N)
     weights: np.ndarray  # (N,)
     T: float
+    parts: tuple = ()    # real arrays (F*N,) of the factorised error, see _cost_block
 
 
 def prepare(env, grid: Grid, T: float) -> Prepared:
@@ -93,15 +94,49 @@ def prepare(env, grid: Grid, T: float) -> Prepared:
     if not np.all(np.isfinite(Ze)):
         bad = w[np.any(~np.isfinite(Ze), axis=0)]
         raise GridError(f"grid point(s) w = {bad.tolist()} rad/s hit a pole of Z_e, where J is infinite")
-    return Prepared(s=s, Ze=Ze, weights=grid.weights(), T=float(T))
+    e = np.exp(-s * T)
+    Q = Ze * (e - 1)
+    Z2 = Ze * Ze
+    weight = np.broadcast_to(grid.weights() * np.abs(1 - e) ** 2, Ze.shape)
+    flat = lambda x: np.ascontiguousarray(np.broadcast_to(x, Ze.shape)).ravel()  # noqa: E731
+    parts = tuple(flat(x) for x in (Ze.real, Ze.imag, Z2.real, Z2.imag, e.real, e.imag, Q.real, Q.imag, weight))
+    return Prepared(s=s, Ze=Ze, weights=grid.weights(), T=float(T), parts=parts)
+
+
+#: Candidates per block in :func:`cost_from`: keeps the temporaries in cache (about 32k points).
+BLOCK_POINTS = 32768
+
+
+def _cost_block(M, prep: Prepared) -> np.ndarray:
+    """``J`` of a block of ``M`` from the factorised error (docs/analysis.md, eq. 8 rearranged):
+
+    ``Z_h - Z_e = (1 - e) (c + (a + b) Z_e + d Z_e^2) / (a e - b + d Z_e (e - 1))`` with
+    ``a = mu12 mu21``, ``b = mu11 mu22``, ``c = mu11 mu21``, ``d = mu12 mu22``, ``e = exp(-sT)``:
+    real arithmetic on precomputed arrays, no complex division.
+    """
+    M = np.asarray(M, dtype=float)
+    m11, m12, m21, m22 = (M[..., i, j][..., None] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    a, b, c, d = m12 * m21, m11 * m22, m11 * m21, m12 * m22
+    zr, zi, z2r, z2i, er, ei, qr, qi, weight = prep.parts
+    nr = c + (a + b) * zr + d * z2r
+    ni = (a + b) * zi + d * z2i
+    dr = a * er - b + d * qr
+    di = a * ei + d * qi
+    return ((nr * nr + ni * ni) / (dr * dr + di * di)) @ weight
 
 
 def cost_from(M, prep: Prepared) -> np.ndarray:
-    """``J`` for a stack of ``M`` (shape ``(..., 2, 2)``) on prepared data; shape ``M.shape[:-2]``."""
-    Zh = displayed_impedance(M, prep.Ze, prep.s, prep.T)
-    dZ = Zh - prep.Ze
-    err = dZ.real ** 2 + dZ.imag ** 2
-    return np.einsum("...fn,n->...", err, prep.weights)
+    """``J`` for a stack of ``M`` (shape ``(..., 2, 2)``) on prepared data; shape ``M.shape[:-2]``.
+
+    The stack is evaluated in blocks of about :data:`BLOCK_POINTS` complex points.
+    """
+    M = np.asarray(M, dtype=float)
+    if M.ndim == 2:
+        return _cost_block(M, prep)
+    flat = M.reshape(-1, 2, 2)
+    step = max(1, BLOCK_POINTS // prep.Ze.size)
+    out = np.concatenate([_cost_block(flat[i:i + step], prep) for i in range(0, len(flat), step)])
+    return out.reshape(M.shape[:-2])
 
 
 def cost(M, env, grid: Grid, T: float) -> np.ndarray:

@@ -1,0 +1,75 @@
+"""Benchmark of the optimiser (figures in docs/performance.md, section "Optimizer").
+
+    /tmp/venv/bin/python benchmarks/bench_optimize.py
+
+1. One certified optimum of the Section 5 example (configs/section5.toml), every class/bounds
+   variant, median of repeated runs (the indices by the sweep included).
+2. Cost evaluations per second: the batched ``cost_from`` over a swarm of candidates against a
+   plain Python loop calling it once per candidate, in one run (the ratio is what counts).
+3. One swarm run with the config's settings, for comparison.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.analysis.cost import cost_from, prepare
+from orchestrator.analysis.from_config import load_case
+from orchestrator.analysis.impedance import displayed_impedance
+from orchestrator.analysis.scattering import batch_matrices, supply_matrix
+from orchestrator.config import load_document
+from orchestrator.optimize import _unpack, box, certified_optimum, swarm_optimum
+
+CONFIG = Path(__file__).resolve().parent.parent / "configs" / "section5.toml"
+VARIANTS = [("diagonal", "nonneg"), ("symmetric", "nonneg"), ("symmetric", "signed"),
+            ("full", "nonneg"), ("full", "signed")]
+
+
+def timed(f, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main():
+    case = load_case(load_document(CONFIG))
+    print(f"Section 5: T = {case.T * 1e3:g} ms, grid {case.grid.to_dict()}")
+    for cls, bounds in VARIANTS:
+        run = lambda: certified_optimum(case.env, case.T, cls, bounds, 100.0, case.grid)  # noqa: E731
+        run()
+        t = timed(run, 30)
+        print(f"certified optimum {cls:9s}/{bounds:6s}: {t * 1e3:6.2f} ms (median of 30), J = {run().J:.6g}")
+    prep = prepare(case.env, case.grid, case.T)
+    Pe = supply_matrix(20.0, 0.0)
+    lower, upper = box("full", "signed", 100.0)
+    X = np.random.default_rng(0).uniform(lower, upper, (400, 4))
+    M, _ = batch_matrices(_unpack(X, "full"), Pe)
+    t_batch = timed(lambda: cost_from(M, prep), 20)
+    t_loop = timed(lambda: [cost_from(m, prep) for m in M], 3)
+    Ze, s_, w_ = prep.Ze, prep.s, prep.weights
+
+    def direct(m):  # eq. (7) in complex arithmetic, the textbook way
+        dZ = displayed_impedance(m, Ze, s_, case.T) - Ze
+        return np.sum(np.abs(dZ) ** 2 * w_)
+
+    t_direct = timed(lambda: [direct(m) for m in M], 3)
+    print(f"cost evaluations/s: eq. (7) complex per candidate {400 / t_direct:,.0f}")
+    print(f"cost evaluations/s: batched {400 / t_batch:,.0f}, plain loop {400 / t_loop:,.0f}, "
+          f"ratio {t_loop / t_batch:.1f} (400 candidates x {case.grid.n} frequencies)")
+    s = case.optimize
+    t0 = time.perf_counter()
+    found = swarm_optimum(case.env, case.T, "symmetric", "signed", 100.0, case.grid, seed=s["seed"],
+                          swarm=s["swarm"], iterations=s["iterations"], restarts=s["restarts"])
+    print(f"swarm symmetric/signed ({s['swarm']} x {s['iterations']} x {s['restarts']}): "
+          f"{time.perf_counter() - t0:.2f} s, {found.evaluations} evaluations, J = {found.J:.6g}")
+
+
+if __name__ == "__main__":
+    main()
