@@ -103,6 +103,7 @@ def test_an_fmu_error_names_the_instance_and_time(fmus):
     assert isinstance(actual.error, FMUError)
     assert actual.error.instance == "hsi"
     assert actual.error.function == "fmi2SetReal"
+    assert actual.error.status == 3  # fmi2Error
     assert 0.5 <= actual.error.time <= 0.501
     assert "hsi" in str(actual.error) and "not finite" in str(actual.error)
     assert str(actual.error) == str(expected.error)

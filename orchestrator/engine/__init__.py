@@ -154,7 +154,9 @@ def _error(plan: Plan, tables: _Tables, error: _Error) -> Exception:
         inst = plan.instances[error.instance]
         function = FUNCTIONS[error.function]
         messages = list(inst.messages) or [str(FMICallException(function, error.status))]
-        return FMUError(inst.name, function, messages, error.time)
+        failure = FMUError(inst.name, function, messages, error.time)
+        failure.status = error.status  # the fmi2Status returned (the message is the master's)
+        return failure
     op = tables.loop_ops[error.loop]
     signals = ", ".join(op.signals)
     if error.code == ENGINE_SINGULAR:
