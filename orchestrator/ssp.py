@@ -19,7 +19,8 @@ TOML. Other tools ignore it; :func:`import_ssp` restores it, so a config survive
 2.0 co-simulation components into a config dict: components (an FMU built from
 ``components/<Name>`` whose GUID matches the current spec becomes ``fmu = "<Name>"``, any other
 FMU a path), inline or ``.ssv`` parameter values, connections, start and stop, and the step (from
-the annotation, else ``step=``, else the FMUs' default experiments). What a flat telecosim config
+the annotation, else ``step=``, else the FMUs' default experiments). Element names that are not
+identifiers (``"Spring Damper"``) become instance names a config accepts (``Spring_Damper``). What a flat telecosim config
 cannot express (nested systems, signal dictionaries, parameter mappings, connections with unit or
 linear transformations, system-level connectors) is reported as a :class:`ConfigError`.
 """
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import tomllib
 import zipfile
 from pathlib import Path, PurePosixPath
@@ -139,8 +141,8 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
 
     system = load_system(config, overrides)
     target = Path(target)
-    resources, by_path = {}, {}  # archive name -> file; resolved FMU path -> archive name
-    for comp in system.components.values():
+    resources, by_path, sources = {}, {}, {}  # archive name -> file; file -> archive name;
+    for comp in system.components.values():  # instance -> archive name
         path = build_component(comp.builtin).fmu if comp.builtin else comp.path
         key = Path(path).resolve()
         if key not in by_path:
@@ -150,6 +152,7 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
                 name = f"{key.stem}_{n}.fmu"
             by_path[key] = f"resources/{name}"
             resources[by_path[key]] = key
+        sources[comp.name] = by_path[key]
     units = {}
     for path in resources.values():
         units.update(_units_of(path))
@@ -161,9 +164,8 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
     ssv_files = {}
     used_units = set()
     for comp in system.components.values():
-        source = by_path[Path(build_component(comp.builtin).fmu if comp.builtin else comp.path).resolve()]
         element = etree.SubElement(elements, _q("ssd", "Component"), name=comp.name, type=FMU_TYPE,
-                                   source=source)
+                                   source=sources[comp.name])
         connectors = etree.SubElement(element, _q("ssd", "Connectors"))
         for causality in ("input", "output", "parameter"):
             for port in comp.interface.of(causality):
@@ -305,6 +307,18 @@ def _value(vtype: str, text: str):
     return text
 
 
+def _identifier(name: str, taken) -> str:
+    """An instance name a config accepts (letters, digits, underscores), unique among ``taken``."""
+    ident = re.sub(r"\W", "_", name or "component")
+    if not re.match(r"[A-Za-z_]", ident):
+        ident = f"_{ident}"
+    candidate, n = ident, 1
+    while candidate in taken:
+        n += 1
+        candidate = f"{ident}_{n}"
+    return candidate
+
+
 def _fmu_reference(source: _Source, name: str, element, fmu_dir: Path | None, config_dir: Path):
     """The config's ``fmu`` value for a component's FMU (extracting it when needed), and the
     FMU's default step size (None when it declares none)."""
@@ -396,9 +410,10 @@ def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
         if found is not None:
             raise _error(source, name, found, f"{what} are not supported.",
                          "flatten the system into one level of FMU components.")
-    components, defaults = {}, []
+    components, defaults, names = {}, [], {}
     for element in system.findall("ssd:Elements/ssd:Component", NS):
-        instance = element.get("name")
+        instance = _identifier(element.get("name"), names.values())
+        names[element.get("name")] = instance
         fmu, default_step = _fmu_reference(source, name, element, fmu_dir, config_dir)
         body = {"fmu": fmu}
         for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
@@ -411,8 +426,9 @@ def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
         prefix = binding.get("prefix", "")
         for pname, value in _parameters(source, binding, name, binding):
             full = pname[len(prefix):] if prefix and pname.startswith(prefix) else pname
-            instance, _, variable = full.partition(".")
-            if instance not in components or not variable:
+            element_name, _, variable = full.partition(".")
+            instance = names.get(element_name)
+            if instance is None or not variable:
                 raise _error(source, name, binding, f"system parameter {pname!r} names no component's "
                              "variable.", "name system-level parameters <component>.<variable>.")
             components[instance][variable] = value
@@ -424,8 +440,16 @@ def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
         if len(c):
             raise _error(source, name, c, "connections with transformations are not supported.",
                          "connect the signals directly.")
-        connections.append(f"{c.get('startElement')}.{c.get('startConnector')} -> "
-                           f"{c.get('endElement')}.{c.get('endConnector')}")
+        for connector in (c.get("startConnector"), c.get("endConnector")):
+            if not re.fullmatch(r"\w+", connector):
+                raise _error(source, name, c, f"connector {connector!r} is not a plain variable name, "
+                             "which a telecosim connection needs.",
+                             "use FMUs with flat variable names (letters, digits, underscores).")
+        start, end = names.get(c.get("startElement")), names.get(c.get("endElement"))
+        if start is None or end is None:
+            raise _error(source, name, c, "the connection names an element that is not a component.",
+                         "connect components of this system only.")
+        connections.append(f"{start}.{c.get('startConnector')} -> {end}.{c.get('endConnector')}")
     experiment = root.find("ssd:DefaultExperiment", NS)
     extra = {}
     annotated_step = None

@@ -158,6 +158,14 @@ def test_without_the_annotation_the_step_comes_from_the_option_or_the_fmus(round
     assert import_ssp(package)["simulation"] == {"start": 0.0, "stop": 1.0, "step": 0.001}
 
 
+def test_element_names_become_instance_names(roundtrip):
+    package, _ = roundtrip(SECTION5)
+    _rewrite_ssd(package, lambda t: t.replace('"environment"', '"the eye"'))
+    data = import_ssp(package)
+    assert data["components"]["the_eye"]["fmu"] == "SpringDamper"
+    assert "teleoperator.xdot_s -> the_eye.xdot_s" in data["connections"]
+
+
 def test_what_a_flat_config_cannot_express_is_a_clear_error(roundtrip):
     package, _ = roundtrip(SECTION5)
     _rewrite_ssd(package, lambda t: t.replace(
