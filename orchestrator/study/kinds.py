@@ -15,11 +15,12 @@ co-simulation only through their public APIs (:func:`orchestrator.analysis.from_
     Outputs per class ``C`` and bounds ``V``: ``J_C_V`` (certified optimum), ``theta_deg_C_V``,
     ``B_C_V`` (2x2), ``boundary_C_V``; with swarm runs also ``Jswarm_best_C_V``,
     ``Jswarm_worst_C_V``, ``Jswarm_spread_C_V = (worst - best) / J_C_V`` and
-    ``Jswarm_gap_C_V = best / J_C_V - 1``. Always ``delta_e``, ``eps_e``, ``T``.
+    ``Jswarm_gap_C_V = best / J_C_V - 1``. Always ``delta_e``, ``eps_e`` and ``round_trip``
+    (the delay ``T = T1 + T2``, s).
 ``evaluate_cost``
     Options: ``M`` (2x2, optional; default: the config's own ``B`` with ``theta`` from eq. 4
     unless the config fixes it). Outputs ``J``, ``theta_deg`` (when ``M`` is not given), ``M``,
-    ``T``.
+    ``round_trip``.
 ``cosim``
     Options: ``force`` (signal, default ``"environment.f_e"``), ``impedance_at`` (rad/s list,
     or ``"multisine"``: the Human's multisine frequencies), ``t_from`` (start of the impedance
@@ -67,7 +68,7 @@ def optimize(config, point, seed, options):
     case = _case(config)
     settings = case.optimize
     supply = _supply(case, options.get("supply", "sweep"))
-    out = {"delta_e": supply[0], "eps_e": supply[1], "T": case.T}
+    out = {"delta_e": supply[0], "eps_e": supply[1], "round_trip": case.T}
     run = 0
     for cls in options.get("classes", ["diagonal", "symmetric"]):
         for bounds in options.get("bounds", ["nonneg", "signed"]):
@@ -98,7 +99,7 @@ def evaluate_cost(config, point, seed, options):
     from ..analysis.scattering import scattering_matrix, supply_matrix
 
     case = _case(config)
-    out = {"T": case.T}
+    out = {"round_trip": case.T}
     if "M" in options:
         M = np.asarray(options["M"], dtype=float)
     else:

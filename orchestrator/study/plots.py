@@ -133,6 +133,7 @@ def _draw_line(study, frame, spec, path):
     rows = _rows(study, frame, spec)
     groups = [(None, rows)] if "group" not in spec else list(rows.groupby(spec["group"]))
     fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    positive = False
     for group, part in groups:
         part = part.sort_values(xp.name)
         for expression, label in zip(expressions, labels):
@@ -140,8 +141,9 @@ def _draw_line(study, frame, spec, path):
             name = label if group is None else f"{label}, {spec['group']} = {group}"
             ax.plot(np.asarray(part[xp.name], float) * xp.display_scale, values.to_numpy(),
                     marker=".", label=name)
+            positive |= bool((values > 0).any())
     _axis(ax.set_xlabel, ax.set_xscale, None, xp)
-    if spec.get("logy"):
+    if spec.get("logy") and positive:
         ax.set_yscale("log")
     ax.set_ylabel(_label(spec.get("label", ", ".join(expressions)), spec.get("unit", "")))
     ax.set_title(spec.get("title", ""), fontsize=10)
