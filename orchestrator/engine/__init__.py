@@ -26,14 +26,14 @@ from ctypes import POINTER, Structure, c_double, c_int64, c_uint, c_void_p
 import numpy as np
 
 from ..master import Trace
-from ..plan import FMUError, Get, LoopError, Plan, SolveLoop
+from ..plan import PERTURBATION, STALL_RATIO, FMUError, Get, LoopError, Plan, SolveLoop
 from ..build import BuildError
 from .library import build_engine, load_engine
 
 __all__ = ["run_plan", "run", "available", "build_engine"]
 
 OP_GET, OP_SET, OP_LOOP = 0, 1, 2
-ENGINE_OK, ENGINE_FMU_ERROR, ENGINE_NO_CONVERGENCE, ENGINE_SINGULAR = 0, 1, 2, 3
+ENGINE_OK, ENGINE_FMU_ERROR, ENGINE_NO_CONVERGENCE, ENGINE_SINGULAR = 0, 1, 2, 3  # engine.c
 FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
 CHUNK = 10_000  # communication points per call into C (between progress-bar updates)
 
@@ -57,7 +57,8 @@ class _Plan(Structure):
                                              "n_record", "n_slots", "n_steps")] + [
         ("instances", POINTER(_Instance)), ("ops", POINTER(_Op)), ("loops", POINTER(_Loop)),
         ("vrs", POINTER(c_uint)), ("slots", POINTER(c_int64)), ("do_step", POINTER(c_int64)),
-        ("record", POINTER(c_int64)), ("start", c_double), ("step", c_double)]
+        ("record", POINTER(c_int64)), ("start", c_double), ("step", c_double),
+        ("perturbation", c_double), ("stall_ratio", c_double)]
 
 
 class _Error(Structure):
@@ -143,7 +144,7 @@ class _Tables:
             _array(c_int64, (int(s) for s in plan.record))]
         return _Plan(len(instances), self.n_point, len(self.loops), len(plan.do_step),
                      len(plan.record), plan.n_slots, plan.n_steps, *self.keep,
-                     float(plan.start), float(plan.step))
+                     float(plan.start), float(plan.step), PERTURBATION, STALL_RATIO)
 
 
 def _error(plan: Plan, tables: _Tables, error: _Error) -> Exception:
@@ -163,13 +164,11 @@ def _error(plan: Plan, tables: _Tables, error: _Error) -> Exception:
         return LoopError(f"singular loop Jacobian for the algebraic loop through {signals} at "
                          f"t = {error.time:.6g} s: the loop's equations do not determine its "
                          "signals (check the parameters, e.g. a singular scattering matrix).")
-    if error.code == ENGINE_NO_CONVERGENCE:
-        return LoopError(f"the algebraic loop through {signals} did not converge at "
-                         f"t = {error.time:.6g} s: residual {error.residual:.3g} > tolerance "
-                         f"{op.tolerance:.3g} after {error.iterations} Newton iterations. Check the "
-                         "loop's parameters, or raise simulation.loop_max_iterations / "
-                         "simulation.loop_tolerance.")
-    return MemoryError("the compiled master ran out of memory")
+    return LoopError(f"the algebraic loop through {signals} did not converge at "  # NO_CONVERGENCE
+                     f"t = {error.time:.6g} s: residual {error.residual:.3g} > tolerance "
+                     f"{op.tolerance:.3g} after {error.iterations} Newton iterations. Check the "
+                     "loop's parameters, or raise simulation.loop_max_iterations / "
+                     "simulation.loop_tolerance.")
 
 
 def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = None) -> Trace:

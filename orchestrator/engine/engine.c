@@ -18,18 +18,13 @@
 
 #define EXPORT __attribute__((visibility("default")))
 
-/* Newton settings: the same constants as orchestrator/plan.py */
-#define PERTURBATION 1e-6
-#define STALL_RATIO 0.5
-
 enum { OP_GET = 0, OP_SET = 1, OP_LOOP = 2 };
 
 enum {
     ENGINE_OK = 0,        /* the run reached the requested point */
     ENGINE_FMU_ERROR = 1, /* an FMI call returned a status above fmi2Warning */
-    ENGINE_NO_CONVERGENCE = 2,
-    ENGINE_SINGULAR = 3,
-    ENGINE_NO_MEMORY = 4
+    ENGINE_NO_CONVERGENCE = 2, /* Newton reached max_iterations with the residual above tolerance */
+    ENGINE_SINGULAR = 3     /* a zero pivot in the loop Jacobian's LU factorisation */
 };
 
 /* One FMU instance: its component handle and the three functions the loop calls. */
@@ -63,6 +58,7 @@ typedef struct {
     const int64_t *do_step;  /* instance indices stepped after each point, in order */
     const int64_t *record;   /* slots copied into each record row */
     double start, step;
+    double perturbation, stall_ratio; /* Newton settings: PERTURBATION, STALL_RATIO of plan.py */
 } EnginePlan;
 
 /* What stopped a run (code != ENGINE_OK), and the loop statistics. */
@@ -197,7 +193,7 @@ static int jacobian(Engine *e, int64_t index, double t) {
     for (j = 0; j < m; j++) {
         double dj;
         memcpy(s->xp, s->x, (size_t)m * sizeof *s->xp);
-        s->xp[j] = s->x[j] + PERTURBATION * (1.0 + fabs(s->x[j]));
+        s->xp[j] = s->x[j] + e->plan->perturbation * (1.0 + fabs(s->x[j]));
         dj = s->xp[j] - s->x[j];
         if (!evaluate(e, loop, s->xp, s->rp, t)) return 0;
         for (i = 0; i < m; i++) s->jac[i * m + j] = (s->rp[i] - s->r[i]) / dj;
@@ -242,7 +238,7 @@ static int solve_loop(Engine *e, int64_t index, double t) {
         if (!evaluate(e, loop, s->x, s->r_new, t)) return 0;
         nu_new = residual_norm(s->r_new, s->x, m);
         it++;
-        if (nu_new > STALL_RATIO * nu) refresh = 1;
+        if (nu_new > e->plan->stall_ratio * nu) refresh = 1;
         swap = s->r;
         s->r = s->r_new;
         s->r_new = swap;
