@@ -48,13 +48,18 @@ CASES = [
     (CONFIGS / "msd.toml", ("simulation.stop=1.0",)),
     (CONFIGS / "variants" / "section5_pd.toml", ("simulation.stop=1.0",)),
     (CONFIGS / "variants" / "section5_direct.toml", ("simulation.stop=1.0",)),
+    # a time-varying channel: jitter, packet loss and a noise disturbance (seeded)
+    (CONFIGS / "section5.toml", ("simulation.stop=1.0", "components.channel.jitter1=0.002",
+                                 "components.channel.loss2=0.1", 'components.channel.d_kind="noise"',
+                                 "components.channel.d_amplitude=0.01")),
     # Jacobi adds a step of delay per connection: this loop then diverges after ~0.5 s
     (CONFIGS / "section5.toml", ("simulation.stop=0.3", "simulation.method=\"jacobi\"")),
 ]
 
 
 @pytest.mark.parametrize("config,overrides", CASES,
-                         ids=[f"{c.stem}{'-jacobi' if 'jacobi' in ''.join(o) else ''}" for c, o in CASES])
+                         ids=["section5", "eye_surgery", "msd", "pd", "direct", "channel-jitter-loss",
+                              "jacobi"])
 def test_compiled_equals_python_master_exactly(fmus, config, overrides):
     plan = plan_of(config, *overrides)
     expected = run_with(plan, python_run)
