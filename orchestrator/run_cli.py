@@ -71,19 +71,16 @@ def run(config, out, overrides, engine, no_plots):
 
 
 def _optimised_overrides(doc) -> tuple[list, str]:
-    """``--set`` overrides applying the transparency-optimal M for the eye config, and a label."""
+    """``--set`` overrides applying the transparency-optimal M of the config's analysis case
+    (``[environment_family]``, ``[grid]``, ``[optimize]``), and a label describing it."""
     try:
-        from .analysis.environment import make_environment
+        from .analysis.from_config import load_case
         from .optimize import certified_optimum
     except ImportError:
         return [], "standard wave variables (orchestrator.optimize is not available)"
-    env_table = doc.get("components.environment")
-    params = {k: v for k, v in env_table.items() if k != "fmu"}
-    T = doc.number("components.channel.T1") + doc.number("components.channel.T2")
-    opt = doc.get("optimize", {}) or {}
-    kwargs = {k: opt[k] for k in ("bounds", "b_max") if k in opt}
-    optimum = certified_optimum(make_environment(env_table["fmu"], params), T,
-                                cls=opt.get("class", "symmetric"), **kwargs)
+    case = load_case(doc)
+    opt = case.optimize
+    optimum = certified_optimum(case.env, case.T, opt["class"], opt["bounds"], opt["b_max"], case.grid)
     B, theta = optimum.B, float(optimum.theta)
     overrides = []
     for side in ("scattering_l", "scattering_r"):
@@ -114,6 +111,7 @@ def demo(out, engine):
     from .analysis.environment import make_environment
     from .analysis.impedance import displayed_impedance
     from .config import load_document
+    from .simulate import load
     from .transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 
     doc = load_document(EYE_CONFIG)
@@ -127,13 +125,19 @@ def demo(out, engine):
     Ze = make_environment(env.builtin, env.values).response(s)[0]
     T = system.components["channel"].value("T1") + system.components["channel"].value("T2")
     Zh_model = displayed_impedance(scattering_matrix_of(system), Ze, s, T)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config_M = scattering_matrix_of(load(EYE_CONFIG))
+    Zh_config = displayed_impedance(config_M, Ze, s, T)
     settle = system.start + 0.5 * (system.stop - system.start)
     Zh_cosim = estimate_impedance(result.times, result["hsi.xdot_m"], result["scattering_l.f_m"],
                                   w, settle)
-    click.echo(f"displayed impedance vs tissue (co-simulation estimate from f_m / xdot_m over "
-               f"t >= {settle:g} s):")
-    click.echo("  w [rad/s]    |Z_e| [N s/m]  |Z_h| eq.7   |Z_h| cosim   |Z_h - Z_e| / |Z_e|: eq.7  cosim")
+    click.echo(f"displayed impedance Z_h vs the tissue's Z_e (co-simulation: least-squares fit of "
+               f"f_m and xdot_m over t >= {settle:g} s; eq. 7: the paper's formula):")
+    click.echo("                               applied M                   config's M (no optimisation)")
+    click.echo("  w [rad/s]  |Z_e| [N s/m]  |Z_h| cosim  |Z_h| eq.7  rel.err   |Z_h| eq.7  rel.err")
     for k, wk in enumerate(w):
-        click.echo(f"  {wk:9.3g}  {abs(Ze[k]):12.4g}  {abs(Zh_model[k]):10.4g}  {abs(Zh_cosim[k]):11.4g}"
-                   f"  {abs(Zh_model[k] - Ze[k]) / abs(Ze[k]):24.3f}  "
-                   f"{abs(Zh_cosim[k] - Ze[k]) / abs(Ze[k]):6.3f}")
+        rel = lambda Z: abs(Z[k] - Ze[k]) / abs(Ze[k])  # noqa: E731
+        click.echo(f"  {wk:9.3g}  {abs(Ze[k]):13.4g}  {abs(Zh_cosim[k]):11.4g}  {abs(Zh_model[k]):10.4g}"
+                   f"  {rel(Zh_cosim):7.3f}   {abs(Zh_config[k]):10.4g}  {rel(Zh_config):7.3f}")
+    click.echo("  rel.err = |Z_h - Z_e| / |Z_e| (0: perfectly transparent)")
