@@ -38,6 +38,9 @@ def study(study_file, scheduler, workers, threads_per_worker, out, resume, retry
     definition = load_study(study_file, overrides)
     if retry_failed and not resume:
         raise click.UsageError("--retry-failed needs --resume.")
+    if scheduler and (workers or threads_per_worker):
+        raise click.UsageError("--workers and --threads-per-worker size the local cluster; with "
+                               "--scheduler the cluster's own workers are used.")
     echo = lambda message: click.echo(message, err=True)  # noqa: E731
     try:
         run = run_study(definition, out, scheduler=scheduler, workers=workers,
