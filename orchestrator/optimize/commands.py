@@ -39,6 +39,22 @@ def _prepared(case, doc):
                         "grid point) or kind = \"log\".") from None
 
 
+def _refined(M, case):
+    """``J`` of ``M`` on the grid with twice the points, and a warning when it moved by > 1 %."""
+    from dataclasses import replace
+
+    from ..analysis.cost import cost_from, prepare
+
+    fine = replace(case.grid, n=2 * case.grid.n)
+    J = float(cost_from(M, prepare(case.env, case.grid, case.T)))
+    J2 = float(cost_from(M, prepare(case.env, fine, case.T)))
+    change = J2 / J - 1.0 if J > 0 else 0.0
+    if abs(change) > 0.01:
+        click.echo(f"warning: J changes by {change:+.1%} on a grid of {fine.n} points: the grid does not "
+                   "resolve the integrand (poles near the axis, or w = 0); refine [grid] or narrow the band.", err=True)
+    return {"J_2n": J2, "change": change}
+
+
 def _band(grid):
     hi = max(abs(grid.w_min), abs(grid.w_max))
     lo = grid.w_min if grid.kind == "log" else hi / 1000
@@ -103,7 +119,7 @@ def analyze(config, out, overrides):
               "P_B": transformed_supply(s.B, Pe).tolist(), "theta_deg": s.theta_deg,
               "theta_source": "config" if case.theta is not None else "eq4", "theta_satisfies_eq4": eq4,
               "M": s.M.tolist(), "W": W.tolist(), "J": J, "T": case.T, "grid": case.grid.to_dict(),
-              "poles_in_band": poles, "stable": bool(eq4 and test.stable),
+              "poles_in_band": poles, "grid_check": _refined(s.M, case), "stable": bool(eq4 and test.stable),
               "stability": {"margins": list(test.margins), "verdict": test.verdict if eq4 else "not certified",
                             "test": "eps_l + delta_e > 0 and eps_e + delta_l > 0 (Section 2.1)"},
               "disturbance_peak": dist}
@@ -149,7 +165,8 @@ def optimize(config, cls, bounds, seed, out, overrides, apply_):
     _warn_poles(poles)
     test = stability_test(env_idx, left_idx)
     out_dir = _out_dir(doc, config, out)
-    result = {"config": str(config), **best.to_dict(), "poles_in_band": poles, "stable": bool(test.stable),
+    result = {"config": str(config), **best.to_dict(), "poles_in_band": poles,
+              "grid_check": _refined(best.M, case), "stable": bool(test.stable),
               "stability": {"margins": list(test.margins), "verdict": test.verdict,
                             "delta_e_lmi": lmi.delta, "eps_e_lmi": lmi.eps, "delta_l": left_idx.delta, "eps_l": left_idx.eps},
               "swarm": {**found.to_dict(), "seed": settings["seed"], "swarm": settings["swarm"],
