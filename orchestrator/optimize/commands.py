@@ -2,14 +2,26 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
 import click
 
-from ..cli import user_errors
 from ..config import ConfigError, load_document, parse_value
 from .structure import BOUNDS, CLASSES
+
+
+def user_errors(func):
+    """``orchestrator.cli.user_errors``, looked up at call time (``cli`` imports this module)."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        from ..cli import user_errors as handle
+
+        return handle(func)(*args, **kwargs)
+
+    return wrapper
 
 
 def _indices(case, doc):
