@@ -1,4 +1,6 @@
-"""HSI FMU (m_d xddot_m = f_h - f_m - b_d xdot_m) against scipy's discretisations and lsim."""
+"""HSI FMU (m_d xddot_m = f_h - f_m - b_d xdot_m) against scipy's discretisations and lsim:
+scheme = zoh against the exact ZOH/FOH solutions, scheme = trapezoid (the default) against
+scipy's bilinear discretisation, and discrete-time passivity of both."""
 
 import numpy as np
 import pytest
@@ -26,9 +28,9 @@ def forces(seed):
     return np.random.default_rng(seed).normal(scale=3.0, size=(N + 1, 2))
 
 
-def run_hsi(slave, m, b, h, u, slopes=None):
+def run_hsi(slave, m, b, h, u, slopes=None, scheme="zoh", x0=X0, v0=V0):
     """States (x_m, xdot_m) at the N+1 communication points; input derivatives if slopes given."""
-    hsi = slave("HSI").initialize(m_d=m, b_d=b, x0=X0, v0=V0)
+    hsi = slave("HSI").initialize(m_d=m, b_d=b, x0=x0, v0=v0, scheme=scheme)
     states = []
     for k in range(N + 1):
         hsi.set(f_h=u[k, 0], f_m=u[k, 1])
@@ -75,6 +77,36 @@ def test_input_derivatives_match_foh(slave, m, b, h):
     assert_matches(states, y_lsim)
 
 
+@pytest.mark.parametrize("m, b, h", CASES)
+def test_trapezoid_matches_bilinear(slave, m, b, h):
+    """The default scheme's samples are the bilinear (Tustin) discretisation of the device,
+    computed independently by scipy. From rest and with no force at t_0: scipy's realisation
+    has another state and answers u_0 at once, as if a step from u_{-1} = 0 led to t_0."""
+    u = forces(4)
+    u[0] = 0.0
+    states = run_hsi(slave, m, b, h, u, scheme="trapezoid", x0=0.0, v0=0.0)
+    _, y, _ = scipy.signal.dlsim(scipy.signal.cont2discrete(state_space(m, b), h, method="bilinear"), u)
+    error = np.abs(states - y).max(axis=0) / np.abs(y).max(axis=0)
+    assert np.all(error < 1e-12), error  # rounding only: the same linear map evaluated twice
+
+
+def test_trapezoid_is_passive_where_zoh_is_not(slave):
+    """Energy h * sum(f v) put into the device from rest. The trapezoidal scheme keeps it >= 0
+    for any force sequence (its admittance is the bilinear image of 1/(m s + b): Re >= 0 on the
+    unit circle; from rest with no force at t_0 the samples are exactly that transfer function's
+    response, see above); the ZOH-exact scheme answers a force alternating at the Nyquist rate one step
+    late and returns energy (Re Y_zoh(-1) = -(1 - e^{-ah}) / (b (1 + e^{-ah})) < 0)."""
+    m, b, h = 0.5, 2.0, 1e-3
+    alternating = np.column_stack([(-1.0) ** np.arange(N + 1), np.zeros(N + 1)])
+    alternating[0] = 0.0
+    for u in [forces(seed) for seed in range(5, 10)] + [alternating]:
+        u[0] = 0.0
+        v = run_hsi(slave, m, b, h, u, scheme="trapezoid", x0=0.0, v0=0.0)[:, 1]
+        assert np.cumsum((u[:, 0] - u[:, 1]) * v).min() * h >= -1e-15
+    v = run_hsi(slave, m, b, h, alternating, scheme="zoh", x0=0.0, v0=0.0)[:, 1]
+    assert np.cumsum(alternating[:, 0] * v)[-1] * h < -1e-6
+
+
 def test_simulate_fmu_against_lsim(fmu):
     """A smooth force through fmpy.simulate_fmu (inputs held over each step) equals lsim of
     the same sampled input held (interp=False)."""
@@ -84,7 +116,7 @@ def test_simulate_fmu_against_lsim(fmu):
     signals = np.array(list(zip(t, f_h)), dtype=[("time", float), ("f_h", float)])
     result = simulate_fmu(fmu("HSI"), start_time=0.0, stop_time=t[-1], step_size=h,
                           output_interval=h, input=signals, output=["x_m", "xdot_m"],
-                          start_values=dict(m_d=m, b_d=b))
+                          start_values=dict(m_d=m, b_d=b, scheme="zoh"))
     A, B, C, D = state_space(m, b)
     _, y, _ = scipy.signal.lsim((A, B[:, :1], C, D[:, :1]), f_h, t, interp=False)
     assert np.allclose(result["time"], t, rtol=0, atol=1e-9)
@@ -93,7 +125,7 @@ def test_simulate_fmu_against_lsim(fmu):
 
 
 @pytest.mark.parametrize("parameters, name", [(dict(m_d=0.0), "m_d"), (dict(m_d=-1.0), "m_d"),
-                                              (dict(b_d=-0.1), "b_d")])
+                                              (dict(b_d=-0.1), "b_d"), (dict(scheme="euler"), "scheme")])
 def test_bad_parameter(slave, parameters, name):
     hsi = slave("HSI")
     with pytest.raises(FMICallException):

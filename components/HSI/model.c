@@ -1,6 +1,12 @@
 /* HSI: the 1-DOF haptic device, m_d xddot_m = f_h - f_m - b_d xdot_m.
  *
- * Over a step [t, t+h] the net force u = f_h - f_m is u0 + u1 s (s = time into the step):
+ * scheme = trapezoid (default): the trapezoidal rule on [x, v] with the net force
+ * u = f_h - f_m, completed when the forces of the new communication point are known
+ * (components/common/lti_env): the sampled admittance is the bilinear image of
+ * 1/(m_d s + b_d), so Re Y_d(e^{jwh}) = Re Y(jw') >= 0: passive in discrete time. The outputs
+ * then depend directly on f_h and f_m (the master solves that loop).
+ *
+ * scheme = zoh: over a step [t, t+h] the net force u = f_h - f_m is u0 + u1 s (s = time into the step):
  * u1 = 0 with the inputs held, u1 = the importer's input derivatives when given. The linear
  * system is then integrated exactly (exponential integrator, a = b_d / m_d):
  *   v(h) = e^{-ah} v + h phi1(-ah) u0/m_d + h^2 phi2(-ah) u1/m_d
@@ -8,6 +14,7 @@
  * with phi_k(z) = sum_j z^j / (j+k)!, which stay finite and accurate for a = 0 (b_d = 0).
  * See docs/components.md. */
 #include <math.h>
+#include <string.h>
 
 #include "runtime.h"
 
@@ -36,23 +43,49 @@ static void phi123(double z, double *p1, double *p2, double *p3) {
 }
 
 int model_setup(Component *c) {
+    LtiEnv *e = &c->m.trap;
+    int trapezoid = !strcmp(S(scheme), "trapezoid"), zoh = !strcmp(S(scheme), "zoh");
     if (!(check_positive(c, "m_d", R(m_d)) & check_nonneg(c, "b_d", R(b_d)))) return 1;
+    if (!trapezoid && !zoh) {
+        log_error(c, "parameter scheme = '%s' is unknown: use trapezoid or zoh", S(scheme));
+        return 1;
+    }
+    c->m.zoh = zoh;
     c->m.x = R(x0);
     c->m.v = R(v0);
+    lti_init(e, 2); /* x' = v, v' = (u - b_d v)/m_d */
+    e->A[0][1] = 1.0;
+    e->A[1][1] = -R(b_d) / R(m_d);
+    e->B[1] = 1.0 / R(m_d);
+    e->x[0] = R(x0);
+    e->x[1] = R(v0);
     return 0;
 }
 
 void model_outputs(Component *c) {
-    R(x_m) = c->m.x;
-    R(xdot_m) = c->m.v;
+    if (c->m.zoh) {
+        R(x_m) = c->m.x;
+        R(xdot_m) = c->m.v;
+    } else {
+        lti_complete(&c->m.trap, R(f_h) - R(f_m));
+        R(x_m) = c->m.trap.x_now[0];
+        R(xdot_m) = c->m.trap.x_now[1];
+    }
     R(f_sensor) = R(f_h);
 }
 
 int model_step(Component *c, double t, double h) {
-    double m = R(m_d), z = -R(b_d) / m * h, p1, p2, p3;
-    double g0 = (R(f_h) - R(f_m)) / m, g1 = (DER(f_h) - DER(f_m)) / m;
-    double v = c->m.v;
+    double m, z, p1, p2, p3, g0, g1, v;
     (void)t;
+    if (!c->m.zoh) {
+        lti_commit(&c->m.trap, R(f_h) - R(f_m), h);
+        return 0;
+    }
+    m = R(m_d);
+    z = -R(b_d) / m * h;
+    g0 = (R(f_h) - R(f_m)) / m;
+    g1 = (DER(f_h) - DER(f_m)) / m;
+    v = c->m.v;
     phi123(z, &p1, &p2, &p3);
     c->m.v = exp(z) * v + h * p1 * g0 + h * h * p2 * g1;
     c->m.x += h * p1 * v + h * h * p2 * g0 + h * h * h * p3 * g1;

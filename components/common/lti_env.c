@@ -48,21 +48,26 @@ static void cache_step(LtiEnv *e, double h) {
     e->h_cached = h;
 }
 
-void lti_output(LtiEnv *e, double v, double dv, int has_dv, double *force, double *position) {
+void lti_complete(LtiEnv *e, double v) {
     int i, j;
-    double f = e->D * v;
-    if (e->has_prev) {
-        if (e->h_prev != e->h_cached) cache_step(e, e->h_prev);
-        for (i = 0; i < e->n; i++) {
-            double s = e->G[i] * (e->v_prev + v);
-            for (j = 0; j < e->n; j++) s += e->N[i][j] * e->x[j];
-            e->x_now[i] = s;
-        }
-        e->pos_now = e->pos + 0.5 * e->h_prev * (e->v_prev + v);
-    } else {
+    if (!e->has_prev) {
         memcpy(e->x_now, e->x, sizeof e->x);
         e->pos_now = e->pos;
+        return;
     }
+    if (e->h_prev != e->h_cached) cache_step(e, e->h_prev);
+    for (i = 0; i < e->n; i++) {
+        double s = e->G[i] * (e->v_prev + v);
+        for (j = 0; j < e->n; j++) s += e->N[i][j] * e->x[j];
+        e->x_now[i] = s;
+    }
+    e->pos_now = e->pos + 0.5 * e->h_prev * (e->v_prev + v);
+}
+
+void lti_output(LtiEnv *e, double v, double dv, int has_dv, double *force, double *position) {
+    int i;
+    double f = e->D * v;
+    lti_complete(e, v);
     for (i = 0; i < e->n; i++) f += e->C[i] * e->x_now[i];
     if (has_dv) f += e->mass * dv;
     else if (e->has_prev && e->h_prev > 0.0) f += e->mass * (v - e->v_prev) / e->h_prev;

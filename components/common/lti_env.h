@@ -1,4 +1,5 @@
-/* telecosim: passive discretisation of a velocity-in, force-out environment.
+/* telecosim: passive discretisation of a velocity-in, force-out environment (and, with its
+ * state read directly, of any single-input LTI block such as the HSI).
  *
  *   f = mass * dv/dt + C x + D v,   dx/dt = A x + B v      (at most LTI_MAX states)
  *
@@ -27,6 +28,8 @@ typedef struct {
 
 /* clear the state and set a model of n states (matrices then filled by the caller) */
 void lti_init(LtiEnv *e, int n);
+/* complete the state (x_now, pos_now) at the current communication point for input v */
+void lti_complete(LtiEnv *e, double v);
 /* force and position at the current communication point for input v (and dv/dt if has_dv) */
 void lti_output(LtiEnv *e, double v, double dv, int has_dv, double *force, double *position);
 /* commit the current point (after lti_output with the same v) and start a step of size h */
