@@ -24,9 +24,12 @@ from .definition import Study, point_seed
 from .store import STORE_NAME, Store
 from .tasks import run_batch
 
-#: Batches per worker thread when ``batch_size`` is automatic: enough for load balance and
-#: progress, few enough that per-task overhead (about 1 ms) is negligible.
+#: Automatic ``batch_size``: at least this many batches per worker thread (load balance) ...
 BATCHES_PER_THREAD = 8
+#: ... and at most this many points per batch, so that results reach the store and the progress
+#: bar every few seconds and the last batches leave no worker idle for long. With points of a
+#: millisecond or more, Dask's per-task overhead (about 1 ms) stays within a few percent.
+MAX_BATCH = 25
 
 #: Seconds to wait for the first worker of an existing scheduler.
 WORKER_TIMEOUT = 120.0
@@ -160,8 +163,8 @@ def batches(todo: list, size: int) -> list:
 
 
 def auto_batch_size(n_points: int, threads: int) -> int:
-    """Points per task so that each thread gets about :data:`BATCHES_PER_THREAD` tasks."""
-    return max(1, math.ceil(n_points / (max(threads, 1) * BATCHES_PER_THREAD)))
+    """Points per task: :data:`BATCHES_PER_THREAD` tasks per thread, at most :data:`MAX_BATCH`."""
+    return max(1, min(MAX_BATCH, math.ceil(n_points / (max(threads, 1) * BATCHES_PER_THREAD))))
 
 
 def _compute(study, store, points, todo, *, scheduler, workers, threads_per_worker, processes,
