@@ -187,7 +187,11 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
     wall = _time.perf_counter() - began
     message = str(error) if error else None
     if isinstance(error, FMUError):
-        message += f" (check the values in [components.{error.instance}])"
+        if any("not finite" in m for m in error.messages):
+            message += (" (the loop diverged: a signal overflowed to inf; the interconnection is "
+                        "unstable for these parameters, see E(t) in the results)")
+        else:
+            message += f" (check the values in [components.{error.instance}])"
     series = _results.energies(system, plan.record_names, trace.times, trace.data)
     steps = max(len(trace.times) - 1, 0)
     simulated = steps * system.step

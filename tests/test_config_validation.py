@@ -11,7 +11,7 @@ from orchestrator.cli import main
 from orchestrator.config import ConfigError, load_document
 from orchestrator.system import ConfigWarning, Interface, Port, _connections, load_system
 
-BASE = (Path(__file__).parent / "data" / "section5.toml").read_text()
+BASE = (Path(__file__).parent / "data" / "loop.toml").read_text()
 
 
 def write(tmp_path, text, name="system.toml"):

@@ -15,9 +15,14 @@ import pytest
 from orchestrator.simulate import simulate
 from orchestrator.transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 
-CONFIG = "tests/data/section5.toml"
-MULTISINE = ['components.human.profile="multisine"', "components.human.w0=1.0",
-             "components.human.w1=50.0", "components.human.n_sines=6", "simulation.stop=8.0"]
+CONFIG = "configs/section5.toml"
+# the paper's printed theta (44.50 deg): the eq. (4) root that configs/section5.toml carries
+# diverges in the sampled loop with the current HSI FMU (docs/orchestrator.md); Z_h itself
+# does not depend on the operator side, so the comparison holds for any stable loop.
+LOOP = ["simulation.step=0.001", "components.channel.T1=0.01", "components.channel.T2=0.01"] + [
+    f"components.{side}.theta=0.7766715171374766" for side in ("scattering_l", "scattering_r")]
+MULTISINE = LOOP + ['components.human.profile="multisine"', "components.human.w0=1.0",
+                    "components.human.w1=50.0", "components.human.n_sines=6", "simulation.stop=8.0"]
 SETTLE = 3.0  # s: the loop's transients have decayed well before (slowest pole ~ 0.2 s)
 
 
@@ -103,7 +108,7 @@ WAVE_AS_GENERALIZED = [f"components.{side}.{name}={value!r}"
 
 
 def quarter_peaks(config, T, stop, extra=()):
-    overrides = SOFT_GRASP + [f"simulation.stop={stop}", f"components.channel.T1={T / 2}",
+    overrides = SOFT_GRASP + ["simulation.step=0.001", f"simulation.stop={stop}", f"components.channel.T1={T / 2}",
                               f"components.channel.T2={T / 2}", *extra]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -122,8 +127,7 @@ def test_direct_force_reflection_diverges_where_scattering_stays_bounded(fmus, T
     direct, run = quarter_peaks("configs/variants/section5_direct.toml", T, 20.0)
     assert run.error is None or "not finite" in str(run.summary["error"])
     assert direct[-1] > 1e6 * direct[0] or run.error is not None
-    scattered, run = quarter_peaks("configs/variants/section5_generalized.toml", T, 40.0,
-                                   WAVE_AS_GENERALIZED)
+    scattered, run = quarter_peaks(CONFIG, T, 40.0, WAVE_AS_GENERALIZED)
     assert run.error is None
     assert scattered[0] < 0.1                     # m/s: the step response of the handle
     # decays to the rounding floor (~1e-10 m/s) and stays there

@@ -13,7 +13,7 @@ from orchestrator.plan import LoopError
 from orchestrator.results import read
 from orchestrator.simulate import SimulationError, engine_runner, simulate
 
-SECTION5 = Path(__file__).parent / "data" / "section5.toml"
+SECTION5 = Path(__file__).parent / "data" / "loop.toml"
 SHORT = ["simulation.stop=0.5"]
 
 
@@ -56,20 +56,23 @@ def test_bad_parameter_value_names_instance_and_fmu_message(fmus):
     assert len(info.value.result.times) == 0
 
 
-DIVERGING = ["components.channel.T1=0.0", "components.channel.T2=0.0",
-             "components.environment.b=2000.0", "simulation.stop=2.0"]
+DIRECT = Path(__file__).parent.parent / "configs" / "variants" / "section5_direct.toml"
+DIVERGING = ["simulation.step=0.001", "simulation.stop=20.0", "components.environment.k=1e7",
+             "components.human.K_h=100.0", "components.human.B_h=5.0",
+             "components.channel.T1=0.05", "components.channel.T2=0.05"]
 
 
 def test_run_time_failure_keeps_the_rows_before_it(fmus, tmp_path):
-    """b = 2000 N s/m against the 0.5 kg HSI, which holds f_m over a step, is an explicit
-    coupling with gain h b / m_d = 4 > 2: it diverges until an input overflows to inf, which
-    the channel rejects (fmi2SetReal error). Everything computed before is written."""
-    result = CliRunner().invoke(main, ["run", str(SECTION5), "--out", str(tmp_path), "--engine", "python",
+    """Direct force reflection against a very stiff wall (1e7 N/m) with 0.1 s round trip and a
+    loose grasp grows by orders of magnitude per round trip until a force overflows to inf,
+    which the teleoperator FMU rejects (fmi2SetReal error, ~9 s). Everything before is written."""
+    result = CliRunner().invoke(main, ["run", str(DIRECT), "--out", str(tmp_path), "--engine", "python",
                                        "--no-plots", *sum((["--set", o] for o in DIVERGING), [])])
     assert result.exit_code == 1
     assert "not finite" in result.output and "instance '" in result.output
+    assert "diverged" in result.output
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert 0 < summary["steps"] < summary["planned_steps"] == 2000
+    assert 0 < summary["steps"] < summary["planned_steps"] == 20000
     frame = read(tmp_path)
     assert len(frame) == summary["steps"] + 1
     assert np.all(np.isfinite(frame["time"]))

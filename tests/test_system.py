@@ -9,11 +9,12 @@ import pytest
 from orchestrator.plan import Get, Set, SolveLoop
 from orchestrator.results import channel_group, power_ports
 from orchestrator.simulate import simulate
+from orchestrator.spec import load_spec
 from orchestrator.system import (feedthrough_graph, is_loop, load_system, make_plan,
                                  strongly_connected, tear)
 
 DATA = Path(__file__).parent / "data"
-SECTION5 = DATA / "section5.toml"
+SECTION5 = DATA / "loop.toml"
 DIRECT = Path(__file__).parent.parent / "configs" / "variants" / "section5_direct.toml"
 LOOP = {"scattering_l.u_l", "channel.u_r", "channel.v_l", "scattering_r.xdot_s",
         "scattering_r.v_r", "teleoperator.xdot_s", "teleoperator.f_e", "environment.f_e"}
@@ -24,33 +25,63 @@ def loops(system):
     return [c for c in strongly_connected(nodes, edges) if is_loop(c, edges)], edges
 
 
+def expected_loop():
+    """The loop's signals implied by the specs: the HSI joins it when its outputs depend on
+    f_m directly (the trapezoidal HSI completes its step with the end-of-step force)."""
+    hsi = {v.name: v for v in load_spec("HSI").variables}
+    if "f_m" in hsi["xdot_m"].depends:
+        return LOOP | {"human.f_h", "hsi.x_m", "hsi.xdot_m", "scattering_l.f_m"}, 4
+    return LOOP, 2
+
+
 def test_section5_is_one_algebraic_loop():
     """The channel declares u_r(u_l) and v_l(v_r) feedthrough (needed for T = 0), so the
     scattering blocks, channel, teleoperator and environment form one loop at every step."""
     found, edges = loops(load_system(SECTION5))
+    signals, n_tears = expected_loop()
     assert len(found) == 1
-    assert {f"{i}.{v}" for i, v in found[0]} == LOOP
+    assert {f"{i}.{v}" for i, v in found[0]} == signals
     torn = tear(found[0], edges)
-    assert len(torn) == 2   # one per cycle: the wave cycle and the environment cycle
+    # one tear per independent cycle (wave, environment; with a feedthrough HSI also
+    # hsi <-> scattering_l and human <-> hsi): a minimum feedback vertex set here
+    assert len(torn) == n_tears
 
 
-def test_gauss_seidel_order_follows_the_dependencies():
+def flatten(ops):
+    for op in ops:
+        if isinstance(op, SolveLoop):
+            yield from flatten(op.ops)
+        else:
+            yield op
+
+
+def test_gauss_seidel_reads_every_output_after_its_inputs():
+    """Walking the point's operations in order: every output read depends only on inputs
+    already set at this point (from a computed slot or a loop's current guess), and every
+    connected input is set by the end: no connection adds a delay."""
     system = load_system(SECTION5)
     plan = make_plan(system)
     names = [i.name for i in plan.instances]
-    described = []
+    by_vr = {(c.name, p.vr, p.causality): p.name for c in system.components.values()
+             for p in c.interface.ports.values()}
+    computed = set()
     for op in plan.point:
         if isinstance(op, SolveLoop):
-            described.append(("loop", None))
-        else:
-            described.append((type(op).__name__, names[op.instance]))
-    # HSI outputs are states: read first; the human's force then depends on them
-    assert described[:3] == [("Get", "hsi"), ("Set", "human"), ("Get", "human")]
-    loop_at = described.index(("loop", None))
-    assert ("Get", "scattering_l") in described[loop_at + 1:]           # f_m after the loop
-    assert described[-1] == ("Set", "hsi")                               # f_h and f_m
+            computed |= set(op.unknowns)
+    is_set = set()
+    for op in flatten(plan.point):
+        inst = names[op.instance]
+        if isinstance(op, Set):
+            is_set |= {(inst, by_vr[(inst, vr, "input")]) for vr in op.vrs}
+            continue
+        for vr in op.vrs:
+            out = by_vr[(inst, vr, "output")]
+            for inp in system.components[inst].interface.depends(out):
+                assert (inst, inp) in is_set or (inst, inp) not in system.sources, (inst, out, inp)
+    assert set(system.sources) <= is_set
     (solve,) = [op for op in plan.point if isinstance(op, SolveLoop)]
-    assert set(solve.signals) == LOOP and len(solve.unknowns) == len(solve.computed) == 2
+    assert set(solve.signals) == expected_loop()[0]
+    assert len(solve.unknowns) == len(solve.computed) == expected_loop()[1]
     assert all(isinstance(sub, (Get, Set)) for sub in solve.ops)
 
 
@@ -63,9 +94,15 @@ def test_jacobi_reads_everything_then_sets_everything():
     assert all(k is Get for k in kinds[:first_set]) and all(k is Set for k in kinds[first_set:])
 
 
-def test_direct_force_reflection_has_no_loop():
-    found, _ = loops(load_system(DIRECT))
-    assert found == []
+def test_direct_force_reflection_loops_only_through_the_hsi():
+    """Without scattering blocks the only feedthrough cycles pass through the HSI (when its
+    trapezoidal step makes x_m, xdot_m depend on the end-of-step forces); none otherwise."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        found, _ = loops(load_system(DIRECT))
+    hsi_feedthrough = expected_loop()[1] == 4
+    assert bool(found) == hsi_feedthrough
+    assert all(any(inst == "hsi" for inst, _ in comp) for comp in found)
 
 
 def test_tearing_on_small_graphs():
