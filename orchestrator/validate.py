@@ -837,19 +837,22 @@ def check_teleoperator(path, h: float = H, n: int = 1500) -> Outcome:
 
 
 def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
-    """HSI m_d xddot = f_h - f_m - b_d xdot against scipy lsim, inputs held (no derivatives)
-    and linear (derivatives to the next samples). Tolerance 1e-9 of the signal range: both
-    integrate the same linear system exactly."""
+    """HSI m_d xddot = f_h - f_m - b_d xdot. scheme = zoh against scipy lsim, inputs held (no
+    derivatives) and linear (derivatives to the next samples): both integrate the same linear
+    system exactly. scheme = trapezoid (the default) against scipy's bilinear discretisation
+    from rest. Tolerance 1e-9 of the signal range."""
     rng = np.random.default_rng(21)
     t = np.arange(n) * h
     f_h = 0.8 * np.sin(2 * math.pi * 2.0 * t) + 0.1 * rng.standard_normal(n)
     f_m = 0.3 * np.cos(2 * math.pi * 5.0 * t) + 0.1 * rng.standard_normal(n)
+    f_h[0] = f_m[0] = 0.0  # from rest, so the bilinear realisation and the FMU start alike
     m_d, b_d = 0.4, 3.0
     a, b = [[0, 1], [0, -b_d / m_d]], [[0, 0], [1 / m_d, -1 / m_d]]
     errors = {}
     with Fmu(path) as fmu:
-        for hold in ("zoh", "foh"):
-            inst = fmu.instance(parameters={"m_d": m_d, "b_d": b_d})
+        for hold in ("zoh", "foh", "trapezoid"):
+            scheme = "trapezoid" if hold == "trapezoid" else "zoh"
+            inst = fmu.instance(parameters={"m_d": m_d, "b_d": b_d, "scheme": scheme})
             got = np.empty((n, 3))
             for k in range(n):
                 inst.set(f_h=f_h[k], f_m=f_m[k])
@@ -858,7 +861,12 @@ def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
                     inst.derivative(f_h=(f_h[k + 1] - f_h[k]) / h, f_m=(f_m[k + 1] - f_m[k]) / h)
                 inst.step(h)
             inst.close()
-            ref = lsim_samples(a, b, [[1, 0], [0, 1]], np.column_stack([f_h, f_m]), h, hold)
+            forces = np.column_stack([f_h, f_m])
+            if hold == "trapezoid":
+                system = scipy.signal.cont2discrete((a, b, np.eye(2), np.zeros((2, 2))), h, "bilinear")
+                ref = scipy.signal.dlsim(system, forces)[1]
+            else:
+                ref = lsim_samples(a, b, [[1, 0], [0, 1]], forces, h, hold)
             errors[hold] = float(max(np.max(np.abs(got[:, i] - ref[:, i])) / np.ptp(ref[:, i])
                                      for i in range(2)))
             errors[hold + " f_sensor"] = float(np.max(np.abs(got[:, 2] - f_h)))
@@ -948,7 +956,7 @@ def behaviour_checks(name: str, fmus: dict) -> list:
     if name == "Teleoperator":
         return [("pd vs scipy, ideal", lambda: check_teleoperator(path))]
     if name == "HSI":
-        return [("vs scipy lsim (zoh, foh)", lambda: check_hsi(path))]
+        return [("vs scipy (zoh, foh, bilinear)", lambda: check_hsi(path))]
     if name == "Human":
         return [("sine profile, impedance law", lambda: check_human(path))]
     if name == "DelayChannel":
