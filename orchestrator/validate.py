@@ -863,7 +863,7 @@ def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
             inst.close()
             forces = np.column_stack([f_h, f_m])
             if hold == "trapezoid":
-                system = scipy.signal.cont2discrete((a, b, np.eye(2), np.zeros((2, 2))), h, "bilinear")
+                system = scipy.signal.cont2discrete((np.array(a), np.array(b), np.eye(2), np.zeros((2, 2))), h, "bilinear")
                 ref = scipy.signal.dlsim(system, forces)[1]
             else:
                 ref = lsim_samples(a, b, [[1, 0], [0, 1]], forces, h, hold)
