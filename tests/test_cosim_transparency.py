@@ -16,14 +16,17 @@ from orchestrator.simulate import simulate
 from orchestrator.transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 
 CONFIG = "configs/section5.toml"
-# the paper's printed theta (44.50 deg): the eq. (4) root that configs/section5.toml carries
-# diverges in the sampled loop with the current HSI FMU (docs/orchestrator.md); Z_h itself
-# does not depend on the operator side, so the comparison holds for any stable loop.
-LOOP = ["simulation.step=0.001", "components.channel.T1=0.01", "components.channel.T2=0.01"] + [
-    f"components.{side}.theta=0.7766715171374766" for side in ("scattering_l", "scattering_r")]
+# the Section 5 loop with a delay that matters (10 ms each way) at a 1 ms step
+LOOP = ["simulation.step=0.001", "components.channel.T1=0.01", "components.channel.T2=0.01"]
 MULTISINE = LOOP + ['components.human.profile="multisine"', "components.human.w0=1.0",
                     "components.human.w1=50.0", "components.human.n_sines=6", "simulation.stop=8.0"]
-SETTLE = 3.0  # s: the loop's transients have decayed well before (slowest pole ~ 0.2 s)
+SETTLE = 3.0  # s: start of the fitting window
+# The paper prints theta = 44.50 deg for Table 1's B; configs/section5.toml carries the eq. (4)
+# root (-80.36 deg), whose Z_h has poles very close to the imaginary axis: slowly decaying
+# transients (time constant ~4 s) then limit the least-squares estimate to ~1e-5. For the
+# convergence and exactness checks below the printed angle is used: its transients die within
+# a second, so the estimate is exact to ~1e-9 and the residual that remains is the model's.
+PRINTED_THETA = [f"components.{side}.theta=0.7766715171374766" for side in ("scattering_l", "scattering_r")]
 
 
 def eq8(M, Ze, s, T):
@@ -52,17 +55,18 @@ def errors(Zh, Zref):
 
 @pytest.fixture(scope="module")
 def runs(fmus):
-    return {h: displayed(h) for h in (0.002, 0.001, 0.0005)}
+    return {h: displayed(h, PRINTED_THETA) for h in (0.002, 0.001, 0.0005)}
 
 
-def test_displayed_impedance_matches_eq8_at_1ms(runs):
-    w, Zh, M, T = runs[0.001]
+@pytest.mark.parametrize("theta", ["eq. (4), as shipped", "printed"])
+def test_displayed_impedance_matches_eq8_at_1ms(fmus, runs, theta):
+    w, Zh, M, T = runs[0.001] if theta == "printed" else displayed(0.001)
     assert len(w) >= 5 and w.min() >= 1.0 and w.max() <= 50.0
     Ze = 500.0 / (1j * w) + 20.0
     mag, phase = errors(Zh, eq8(M, Ze, 1j * w, T))
     # the issue's bound: 2 % in magnitude, 2 degrees in phase
     assert mag.max() < 0.02 and phase.max() < 2.0
-    # what is measured is far tighter (docs/orchestrator.md): 2e-5 and 0.01 degree
+    # what is measured is far tighter (docs/orchestrator.md): <= 2e-5 and 0.01 degree
     assert mag.max() < 1e-4 and phase.max() < 0.02
 
 
@@ -88,7 +92,8 @@ def test_residual_is_the_tustin_warping_of_the_environment(runs):
 
 
 def test_zero_delay_displays_the_environment(fmus):
-    w, Zh, M, T = displayed(0.001, ["components.channel.T1=0.0", "components.channel.T2=0.0"])
+    w, Zh, M, T = displayed(0.001, ["components.channel.T1=0.0", "components.channel.T2=0.0",
+                                    *PRINTED_THETA])
     assert T == 0.0
     h = 0.001
     Ze = 500.0 / (1j * w) + 20.0
