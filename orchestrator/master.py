@@ -99,7 +99,6 @@ class _Loop:
         nu = norm(r, x)
         it = 0
         refresh = self.lu is None
-        fresh = False
         while not nu <= op.tolerance:
             if it == op.max_iterations:
                 raise LoopError(
@@ -110,13 +109,13 @@ class _Loop:
                     "simulation.loop_tolerance.")
             if refresh:
                 self.jacobian(values, x, r)
-                refresh, fresh = False, True
+                refresh = False
             d = lu_solve(self.lu, r)
             x = [xj - dj for xj, dj in zip(x, d)]
             r_new = self.evaluate(values, x)
             nu_new = norm(r_new, x)
             it += 1
-            if nu_new > STALL_RATIO * nu or not fresh:
+            if nu_new > STALL_RATIO * nu:
                 refresh = True
             r, nu = r_new, nu_new
         self.iterations += it
