@@ -99,6 +99,7 @@ class _Loop:
         nu = norm(r, x)
         it = 0
         refresh = self.lu is None
+        fresh = False
         while not nu <= op.tolerance:
             if it == op.max_iterations:
                 raise LoopError(
@@ -109,13 +110,13 @@ class _Loop:
                     "simulation.loop_tolerance.")
             if refresh:
                 self.jacobian(values, x, r)
-                refresh = False
+                refresh, fresh = False, True
             d = lu_solve(self.lu, r)
             x = [xj - dj for xj, dj in zip(x, d)]
             r_new = self.evaluate(values, x)
             nu_new = norm(r_new, x)
             it += 1
-            if nu_new > STALL_RATIO * nu:
+            if nu_new > STALL_RATIO * nu or not fresh:
                 refresh = True
             r, nu = r_new, nu_new
         self.iterations += it

@@ -68,15 +68,20 @@ and ``norm(r, x) = max_j |r[j]| / (1 + |x[j]|)``. Every loop keeps an LU factori
 Jacobian across communication points (initially none). At each point::
 
     x = [values[u] for u in unknowns]            # warm start: last accepted values
-    r = F(x); nu = norm(r, x); it = 0; refresh = (no factorisation yet)
+    r = F(x); nu = norm(r, x); it = 0; refresh = (no factorisation yet); fresh = False
     while not (nu <= tolerance):
         if it == max_iterations: raise LoopError (names the loop's signals, t and nu)
-        if refresh: factorise the Jacobian at (x, r) (below); refresh = False
+        if refresh: factorise the Jacobian at (x, r) (below); refresh = False; fresh = True
         d = lu_solve(d = J^-1 r)
         x = [x[j] - d[j]]
         r_new = F(x); nu_new = norm(r_new, x); it += 1
-        if nu_new > 0.5 * nu: refresh = True      # stalled: new Jacobian next iteration
+        if nu_new > 0.5 * nu or not fresh:        # stalled, or a Jacobian from an earlier
+            refresh = True                        # point fell short: new one next iteration
         r, nu = r_new, nu_new
+
+(For the shipped, linear loops the Jacobian is exact, so one Newton iteration per point
+converges; it is recomputed only when it changes, e.g. after the first point, where FMUs
+completing their step at its end (trapezoidal HSI, Tustin environments) have no step yet.)
 
 When it returns, the last ``F`` was evaluated at the accepted ``x``: every FMU input holds the
 value its consumer was given, and ``values[unknowns]`` is ``x``. (A non-finite ``nu`` never
