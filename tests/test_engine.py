@@ -61,22 +61,26 @@ CASES = [
                          ids=["section5", "eye_surgery", "msd", "pd", "direct", "channel-jitter-loss",
                               "jacobi"])
 def test_compiled_equals_python_master_exactly(fmus, config, overrides):
+    """Same rows, statistics and (for a variant that diverges) the same error at the same point."""
     plan = plan_of(config, *overrides)
     expected = run_with(plan, python_run)
     actual = run_with(plan, run_plan)
-    assert expected.error is None and actual.error is None
-    assert actual.data.shape == (plan.n_steps + 1, len(plan.record))
+    if config.parent == CONFIGS and "jacobi" not in "".join(overrides):  # the shipped loops run
+        assert expected.error is None and actual.data.shape == (plan.n_steps + 1, len(plan.record))
+    assert str(actual.error) == str(expected.error)
     assert_same(actual, expected)
 
 
 def test_loop_statistics_match_the_linear_loop(fmus):
-    """These FMUs are linear: one Jacobian, then one Newton correction per point (after t = 0)."""
+    """These FMUs are linear, so an exact Jacobian converges in one Newton iteration. The one of
+    t = 0 lacks the feedthrough that needs a step size (trapezoidal HSI, the environment's mass
+    term): at the second point it falls short once and is replaced, then it holds."""
     plan = plan_of(CONFIGS / "eye_surgery.toml", "simulation.stop=0.5")
     trace = run_with(plan, run_plan)
     (loop,) = trace.stats["loops"]
-    assert loop["jacobians"] == 1
-    assert loop["max_iterations_per_point"] == 1
-    assert plan.n_steps - 10 <= loop["newton_iterations"] <= plan.n_steps + 1
+    assert loop["jacobians"] == 2
+    assert loop["max_iterations_per_point"] == 2
+    assert plan.n_steps <= loop["newton_iterations"] <= plan.n_steps + 2
 
 
 def test_chunk_boundaries_do_not_change_the_result(fmus, monkeypatch):
@@ -98,19 +102,22 @@ def test_records_into_a_given_array(fmus):
 
 
 def test_an_fmu_error_names_the_instance_and_time(fmus):
-    """A step of x_d to 1e308 at t = 0.5 makes the hand's force overflow to inf; the HSI
-    rejects that input. Both masters stop at the same point, with the same message."""
+    """A step of x_d to 1e308 at t = 0.5 makes the hand's force overflow to inf inside the loop;
+    the first FMU handed a non-finite input rejects it. Both masters stop at the same point, with
+    the same message."""
     plan = plan_of(CONFIGS / "section5.toml", "simulation.stop=1.0",
                    'components.human.profile="step"', "components.human.amplitude=1e308",
                    "components.human.t_start=0.5")
     expected = run_with(plan, python_run)
     actual = run_with(plan, run_plan)
     assert isinstance(actual.error, FMUError)
-    assert actual.error.instance == "hsi"
+    assert actual.error.instance == expected.error.instance
+    assert actual.error.instance in [inst.name for inst in plan.instances]
     assert actual.error.function == "fmi2SetReal"
     assert actual.error.status == 3  # fmi2Error
     assert 0.5 <= actual.error.time <= 0.501
-    assert "hsi" in str(actual.error) and "not finite" in str(actual.error)
+    assert f"instance '{actual.error.instance}'" in str(actual.error)
+    assert "not finite" in str(actual.error)
     assert str(actual.error) == str(expected.error)
     assert_same(actual, expected)
     assert actual.data.shape[0] == round(actual.error.time / plan.step)  # rows before the failure

@@ -214,7 +214,7 @@ static int solve_loop(Engine *e, int64_t index, double t) {
     LoopState *s = &e->loops[index];
     const int64_t *unknowns = e->plan->slots + loop->unknowns;
     int64_t m = loop->m, j, it = 0;
-    int refresh = !s->has_lu;
+    int refresh = !s->has_lu, fresh = 0; /* fresh: a Jacobian was computed at this point */
     double nu;
     for (j = 0; j < m; j++) s->x[j] = e->values[unknowns[j]];
     if (!evaluate(e, loop, s->x, s->r, t)) return 0;
@@ -232,13 +232,15 @@ static int solve_loop(Engine *e, int64_t index, double t) {
         if (refresh) {
             if (!jacobian(e, index, t)) return 0;
             refresh = 0;
+            fresh = 1;
         }
         lu_solve(s, m, s->r, s->d);
         for (j = 0; j < m; j++) s->x[j] = s->x[j] - s->d[j];
         if (!evaluate(e, loop, s->x, s->r_new, t)) return 0;
         nu_new = residual_norm(s->r_new, s->x, m);
         it++;
-        if (nu_new > e->plan->stall_ratio * nu) refresh = 1;
+        /* stalled, or a Jacobian from an earlier point fell short: a new one next iteration */
+        if (nu_new > e->plan->stall_ratio * nu || !fresh) refresh = 1;
         swap = s->r;
         s->r = s->r_new;
         s->r_new = swap;
