@@ -286,7 +286,16 @@ int model_setup(Component *c) {
 
 void model_outputs(Component *c) {
     double x, dx, ddx, accel_m = 0.0;
-    profile_eval(c, c->time - R(t_start), &x, &dx, &ddx);
+    /* the profile depends on time only: evaluate it once per communication point, however
+     * often a master's loop solver changes x_m and xdot_m there */
+    if (!c->m.cached || c->m.cache_t != c->time) {
+        profile_eval(c, c->time - R(t_start), &c->m.desired[0], &c->m.desired[1], &c->m.desired[2]);
+        c->m.cache_t = c->time;
+        c->m.cached = 1;
+    }
+    x = c->m.desired[0];
+    dx = c->m.desired[1];
+    ddx = c->m.desired[2];
     if (HAS_DER(xdot_m)) accel_m = DER(xdot_m);
     else if (c->m.has_prev) accel_m = (R(xdot_m) - c->m.v_prev) / c->m.h_prev;
     R(x_d) = R(offset) + x;

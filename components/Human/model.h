@@ -6,4 +6,6 @@ typedef struct {
     double v_prev;     /* xdot_m at the previous communication point */
     double h_prev;     /* size of the last nonzero step */
     int has_prev;      /* v_prev and h_prev are valid */
+    int cached;        /* desired[] holds x_d, xdot_d, xddot_d at time cache_t */
+    double cache_t, desired[3];
 } ModelData;
