@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .plan import PERTURBATION, STALL_RATIO, FMUError, Get, LoopError, Plan, Set, SolveLoop
+from .plan import PERTURBATION, STALL_RATIO, FMUError, Get, LoopError, Plan, SolveLoop
 
 
 @dataclass
@@ -219,8 +219,8 @@ def run(plan: Plan, progress: bool | None = None) -> Trace:
             for i, slave in steppers:
                 current[0] = i
                 slave.fmi2DoStep(slave.component, t, h, 1)
-            if k % 1000 == 0:
-                bar.update(min(1000, n - bar.n))
+            if (k + 1) % 1000 == 0:
+                bar.update(1000)
     except FMICallException as exc:
         where = current[0]
         index = where if isinstance(where, int) else where.instance
@@ -230,6 +230,7 @@ def run(plan: Plan, progress: bool | None = None) -> Trace:
     except LoopError as exc:
         error = exc
     finally:
+        bar.update(max(done - 1, 0) - bar.n)
         bar.close()
     wall = _time.perf_counter() - began
     loops = [op for op in ops if isinstance(op, _Loop)]

@@ -4,7 +4,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from orchestrator.plan import Get, Set, SolveLoop
 from orchestrator.results import channel_group, power_ports
