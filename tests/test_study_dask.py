@@ -178,7 +178,7 @@ def test_killed_worker_loses_nothing(tmp_path, cluster):
 def test_interrupted_client_resumes(tmp_path, env, sig):
     """Interrupt `telecosim study` (Ctrl-C, or kill -9 of the client and its local cluster)
     part-way; --resume computes only the rest; every point ends stored once, same values."""
-    path = write_study(tmp_path, sleep=0.2)
+    path = write_study(tmp_path, sleep=0.3)
     out = tmp_path / "out"
     command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
                str(path), "--out", str(out), "--workers", "1", "--no-progress"]

@@ -116,6 +116,8 @@ def _draw_heatmap(study, frame, spec, path):
     bar.set_label(_label(spec.get("label", spec["value"]), spec.get("unit", "")))
     missing = int(np.isnan(data.z).sum())
     title = spec.get("title", spec["value"])
+    if finite.size and finite.min() == finite.max():
+        title += f"\n(the same value {finite[0]:.6g} at every point)"
     if missing:
         title += f"\n({missing} of {data.z.size} points without a result: grey)"
     ax.set_title(title, fontsize=10)
