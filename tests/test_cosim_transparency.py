@@ -138,3 +138,22 @@ def test_direct_force_reflection_diverges_where_scattering_stays_bounded(fmus, T
     # decays to the rounding floor (~1e-10 m/s) and stays there
     assert max(scattered[1:]) < 1e-3 * scattered[0] and scattered[3] < 1e-6 * scattered[0]
     assert run.summary["channel_passive"]
+
+
+STEP_RESPONSE = ['components.human.profile="step"', "components.human.t_start=0.1"]
+
+
+@pytest.mark.parametrize("config", ["configs/section5.toml", "configs/eye_surgery.toml",
+                                    "configs/msd.toml", "configs/variants/eye_generalized.toml"])
+def test_shipped_loops_settle_over_long_runs(fmus, config):
+    """A step of the intended position, then 60 s: the handle's velocity must decay to the
+    rounding floor and stay there (a spectral radius of 1.0004 per step would grow it by e^24
+    over these 60,000 steps at 1 ms). The compiled engine is used when available."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = simulate(config, STEP_RESPONSE + ["simulation.stop=60.0"], raise_errors=False)
+    assert result.error is None
+    x = np.abs(result["hsi.xdot_m"])
+    n = len(x)
+    q = [x[k * n // 4:(k + 1) * n // 4].max() for k in range(4)]
+    assert q[1] < 1e-3 * q[0] and q[3] < 1e-6 * q[0], q
