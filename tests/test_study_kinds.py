@@ -106,3 +106,20 @@ impedance_at = [10.0]
         assert row.channel_energy_final == float(direct["E:channel"][-1])
         assert row.sim_error is None and row.sim_time == pytest.approx(0.5, abs=1e-12)
         assert len(row.Zh_abs) == 1
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "configs" / "studies").glob("*.toml")),
+                         ids=lambda p: p.name)
+def test_shipped_studies_are_valid(path):
+    """Every shipped study loads, its task options and base config pass the checks made before
+    a run, and its plots name its parameters."""
+    from orchestrator.study import kinds
+
+    study = load_study(path)
+    assert study.points()
+    if study.task["kind"] != "cosim":          # cosim's check builds the FMUs: covered above
+        kinds.check(study)
+    names = {p.name for p in study.parameters}
+    for spec in study.plots:
+        axes = ["x", "y"] if spec.get("kind", "heatmap") == "heatmap" else ["x"]
+        assert {spec[axis] for axis in axes} <= names
