@@ -121,9 +121,12 @@ def _energies(system, names, times, data) -> dict:
 
 
 def summary_energy(series: dict) -> dict:
-    """Final value and minimum of each energy (J)."""
-    return {name[2:]: {"final": float(e[-1]) if len(e) else 0.0,
-                       "min": float(e.min()) if len(e) else 0.0} for name, e in series.items()}
+    """Final value and minimum of each energy (J); None where a diverged run left inf/nan."""
+    def number(value):
+        return float(value) if np.isfinite(value) else None
+
+    return {name[2:]: {"final": number(e[-1]) if len(e) else 0.0,
+                       "min": number(e.min()) if len(e) else 0.0} for name, e in series.items()}
 
 
 def write(directory: Path, times: np.ndarray, names: list, units: list, data: np.ndarray,
@@ -171,6 +174,11 @@ def plot(directory: Path, times, names, units, data, series) -> list:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    # a diverged run ends in inf/nan (and values near overflow): plot what is finite and sane
+    sane = lambda a: np.where(np.isfinite(a) & (np.abs(a) < 1e150), a, np.nan)  # noqa: E731
+    data = sane(np.asarray(data, dtype=float))
+    series = {k: sane(np.asarray(v, dtype=float)) for k, v in series.items()}
 
     groups = {}
     for k, (name, unit) in enumerate(zip(names, units)):

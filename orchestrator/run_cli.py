@@ -26,7 +26,7 @@ def _report(result, out: Path) -> None:
                f"{s['stepping_time_s']:.3g} s with the {s['engine']} engine"
                + (f": {rate:,.0f} steps/s, {s['real_time_factor']:.3g} x real time" if rate else ""))
     channel = s["energy_J"].get("channel")
-    if channel:
+    if channel and s["channel_passive"] is not None:
         click.echo(f"channel energy E(T) = {channel['final']:.4g} J, min E(t) = {channel['min']:.4g} J"
                    f" ({'passive' if s['channel_passive'] else 'ACTIVE: E(t) < 0'})")
     click.echo(f"wrote {', '.join(p.name for p in result.files)} to {out}")

@@ -131,6 +131,13 @@ def _sha256(path: Path) -> str | None:
     return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
 
 
+def _passive(energy) -> bool | None:
+    """``E(t) >= 0`` throughout (to rounding); None without a channel or after divergence."""
+    if energy is None or not len(energy) or not np.all(np.isfinite(energy)):
+        return None
+    return bool(energy.min() >= -1e-9 * max(1.0, np.abs(energy).max()))
+
+
 def config_hash(system: System) -> str:
     """SHA-256 of the effective config (after overrides), canonical JSON."""
     return hashlib.sha256(json.dumps(system.doc.data, sort_keys=True, default=str).encode()).hexdigest()
@@ -211,8 +218,7 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         "steps_per_second": steps / trace.wall_time if trace.wall_time > 0 else None,
         "loops": trace.stats.get("loops", []),
         "energy_J": _results.summary_energy(series),
-        "channel_passive": (bool(series["E:channel"].min() >= -1e-9 * max(1.0, np.abs(series["E:channel"]).max()))
-                            if "E:channel" in series and len(trace.times) else None),
+        "channel_passive": _passive(series.get("E:channel")),
         "warnings": list(system.warnings),
         "error": message,
     }
