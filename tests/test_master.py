@@ -67,7 +67,7 @@ def test_run_time_failure_keeps_the_rows_before_it(fmus, tmp_path):
     loose grasp grows by orders of magnitude per round trip until a force overflows to inf,
     which the teleoperator FMU rejects (fmi2SetReal error, ~9 s). Everything before is written."""
     result = CliRunner().invoke(main, ["run", str(DIRECT), "--out", str(tmp_path), "--engine", "python",
-                                       "--no-plots", *sum((["--set", o] for o in DIVERGING), [])])
+                                       *sum((["--set", o] for o in DIVERGING), [])])
     assert result.exit_code == 1
     assert "not finite" in result.output and "instance '" in result.output
     assert "diverged" in result.output
@@ -76,6 +76,8 @@ def test_run_time_failure_keeps_the_rows_before_it(fmus, tmp_path):
     frame = read(tmp_path)
     assert len(frame) == summary["steps"] + 1
     assert np.all(np.isfinite(frame["time"]))
+    assert (tmp_path / "traces.png").is_file() and (tmp_path / "energy.png").is_file()
+    assert summary["energy_J"]["channel"]["final"] is None   # overflowed: no NaN in the JSON
 
 
 def test_cli_run_writes_results_with_units(fmus, tmp_path):
