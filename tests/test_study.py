@@ -6,8 +6,6 @@ expected values are computed by plain loops over ``numpy.linspace``, not by the 
 
 import math
 import os
-import sqlite3
-import sys
 from pathlib import Path
 
 import numpy as np
