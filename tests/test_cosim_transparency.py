@@ -8,6 +8,7 @@ blocks are C code, eq. (8) is the paper's formula).
 """
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +16,8 @@ import pytest
 from orchestrator.simulate import simulate
 from orchestrator.transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 
-CONFIG = "configs/section5.toml"
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+CONFIG = CONFIGS / "section5.toml"
 # the Section 5 loop with a delay that matters (10 ms each way) at a 1 ms step
 LOOP = ["simulation.step=0.001", "components.channel.T1=0.01", "components.channel.T2=0.01"]
 MULTISINE = LOOP + ['components.human.profile="multisine"', "components.human.w0=1.0",
@@ -129,7 +131,7 @@ def test_direct_force_reflection_diverges_where_scattering_stays_bounded(fmus, T
     delayed force loop has a DC gain Z_e/Z_m = 5 > 1, so direct force reflection diverges;
     the scattering blocks (generalized mode, M = R(45 deg) diag(sqrt 20, 1/sqrt 20)) keep the
     channel passive, and the same loop settles. Judged over 40 s of closed-loop behaviour."""
-    direct, run = quarter_peaks("configs/variants/section5_direct.toml", T, 20.0)
+    direct, run = quarter_peaks(CONFIGS / "variants" / "section5_direct.toml", T, 20.0)
     assert run.error is None or "not finite" in str(run.summary["error"])
     assert direct[-1] > 1e6 * direct[0] or run.error is not None
     scattered, run = quarter_peaks(CONFIG, T, 40.0, WAVE_AS_GENERALIZED)
@@ -143,15 +145,15 @@ def test_direct_force_reflection_diverges_where_scattering_stays_bounded(fmus, T
 STEP_RESPONSE = ['components.human.profile="step"', "components.human.t_start=0.1"]
 
 
-@pytest.mark.parametrize("config", ["configs/section5.toml", "configs/eye_surgery.toml",
-                                    "configs/msd.toml", "configs/variants/eye_generalized.toml"])
+@pytest.mark.parametrize("config", ["section5.toml", "eye_surgery.toml", "msd.toml",
+                                    "variants/eye_generalized.toml"])
 def test_shipped_loops_settle_over_long_runs(fmus, config):
     """A step of the intended position, then 60 s: the handle's velocity must decay to the
     rounding floor and stay there (a spectral radius of 1.0004 per step would grow it by e^24
     over these 60,000 steps at 1 ms). The compiled engine is used when available."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = simulate(config, STEP_RESPONSE + ["simulation.stop=60.0"], raise_errors=False)
+        result = simulate(CONFIGS / config, STEP_RESPONSE + ["simulation.stop=60.0"], raise_errors=False)
     assert result.error is None
     x = np.abs(result["hsi.xdot_m"])
     n = len(x)
