@@ -4,6 +4,7 @@ groups them and turns user errors into one clear message and a non-zero exit sta
 from __future__ import annotations
 
 import functools
+import importlib
 import sys
 
 import click
@@ -27,7 +28,34 @@ def user_errors(func):
     return wrapper
 
 
-@click.group()
+# Subcommands living in other modules, imported only when used (so `telecosim --help` and
+# `telecosim build` do not import dask, cvxpy or matplotlib).
+LAZY_COMMANDS = {
+    "validate": "orchestrator.validate:validate",
+    "run": "orchestrator.run_cli:run",
+    "demo": "orchestrator.run_cli:demo",
+    "analyze": "orchestrator.optimize.commands:analyze",
+    "optimize": "orchestrator.optimize.commands:optimize",
+    "study": "orchestrator.study.cli:study",
+    "export-ssp": "orchestrator.ssp_cli:export_ssp_command",
+    "import-ssp": "orchestrator.ssp_cli:import_ssp_command",
+}
+
+
+class LazyGroup(click.Group):
+    """A click group that imports a subcommand's module on first use."""
+
+    def list_commands(self, ctx):
+        return sorted(set(super().list_commands(ctx)) | set(LAZY_COMMANDS))
+
+    def get_command(self, ctx, name):
+        if name in LAZY_COMMANDS:
+            module, attribute = LAZY_COMMANDS[name].split(":")
+            return getattr(importlib.import_module(module), attribute)
+        return super().get_command(ctx, name)
+
+
+@click.group(cls=LazyGroup)
 @click.version_option(package_name="telecosim")
 def main():
     """telecosim: co-simulate and tune time-delayed haptic teleoperation."""
@@ -49,26 +77,3 @@ def build(names, force):
 
         path, rebuilt = build_engine(force=force)
         click.echo(f"{'engine':18s} {'built' if rebuilt else 'up to date':10s} {path}")
-
-
-from .study.cli import study as _study  # noqa: E402  (registration of `telecosim study`)
-
-main.add_command(_study)
-
-from .validate import validate as _validate  # noqa: E402  (registration of `telecosim validate`)
-
-main.add_command(_validate)
-
-from .run_cli import demo as _demo, run as _run  # noqa: E402  (`telecosim run` and `telecosim demo`)
-
-main.add_command(_run)
-main.add_command(_demo)
-
-from .ssp_cli import export_ssp_command, import_ssp_command  # noqa: E402  (`export-ssp`, `import-ssp`)
-
-main.add_command(export_ssp_command)
-main.add_command(import_ssp_command)
-
-from .optimize.commands import register as _register_analysis  # noqa: E402  (`analyze`, `optimize`)
-
-_register_analysis(main)

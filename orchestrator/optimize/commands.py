@@ -2,26 +2,14 @@
 
 from __future__ import annotations
 
-import functools
 import json
 from pathlib import Path
 
 import click
 
+from ..cli import user_errors
 from ..config import ConfigError, load_document, parse_value
 from .structure import BOUNDS, CLASSES
-
-
-def user_errors(func):
-    """``orchestrator.cli.user_errors``, looked up at call time (``cli`` imports this module)."""
-
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        from ..cli import user_errors as handle
-
-        return handle(func)(*args, **kwargs)
-
-    return wrapper
 
 
 def _indices(case, doc):
@@ -224,9 +212,3 @@ def apply_design(config: Path, overrides, B, theta: float, target: Path) -> Path
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(tomlkit.dumps(doc), encoding="utf-8")
     return target
-
-
-def register(main: click.Group) -> None:
-    """Add ``analyze`` and ``optimize`` to the ``telecosim`` group."""
-    main.add_command(analyze)
-    main.add_command(optimize)
