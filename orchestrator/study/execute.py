@@ -12,11 +12,12 @@ retried one by one, so that only the point that crashes is recorded as failed.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from ..config import ConfigError
 from . import kinds
@@ -24,12 +25,16 @@ from .definition import Study, point_seed
 from .store import STORE_NAME, Store
 from .tasks import run_batch
 
-#: Automatic ``batch_size``: at least this many batches per worker thread (load balance) ...
-BATCHES_PER_THREAD = 8
-#: ... and at most this many points per batch, so that results reach the store and the progress
-#: bar every few seconds and the last batches leave no worker idle for long. With points of a
-#: millisecond or more, Dask's per-task overhead (about 1 ms) stays within a few percent.
-MAX_BATCH = 25
+#: Automatic batch size: each batch should take about this long on a worker (seconds): long
+#: enough that Dask's per-task overhead (about 1 ms) is negligible, short enough that rows reach
+#: the store and the progress bar every few seconds and no worker idles long at the end.
+TARGET_BATCH_S = 2.0
+#: Largest automatic batch (points), for very cheap points.
+MAX_BATCH = 1000
+#: Batches kept in flight per worker thread: one running, one queued (no idle gap between them).
+IN_FLIGHT_PER_THREAD = 2
+#: Point durations the automatic size is estimated from (the most recent ones; median).
+DURATION_WINDOW = 200
 
 #: Seconds to wait for the first worker of an existing scheduler.
 WORKER_TIMEOUT = 120.0
@@ -157,14 +162,39 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
     return result
 
 
-def batches(todo: list, size: int) -> list:
-    """Consecutive slices of ``todo`` of at most ``size`` points."""
-    return [todo[i:i + size] for i in range(0, len(todo), size)]
+class Batcher:
+    """Cuts the points to compute into batches, in order.
 
+    With a fixed ``size`` every batch has that many points. Otherwise the first batches hold one
+    point each, and later ones ``TARGET_BATCH_S / median point duration`` (within
+    ``1 .. MAX_BATCH``), from the durations measured so far, so that the batching adapts to
+    studies whose points take microseconds or minutes alike.
+    """
 
-def auto_batch_size(n_points: int, threads: int) -> int:
-    """Points per task: :data:`BATCHES_PER_THREAD` tasks per thread, at most :data:`MAX_BATCH`."""
-    return max(1, min(MAX_BATCH, math.ceil(n_points / (max(threads, 1) * BATCHES_PER_THREAD))))
+    def __init__(self, todo: list, size: int | None = None):
+        from collections import deque
+
+        self.todo, self.position, self.fixed = todo, 0, size
+        self.durations = deque(maxlen=DURATION_WINDOW)
+
+    def record(self, rows: list) -> None:
+        """Learn from finished rows (their ``duration_s``)."""
+        self.durations.extend(r["duration_s"] for r in rows if r.get("duration_s") is not None)
+
+    def size(self) -> int:
+        """Points in the next batch."""
+        if self.fixed:
+            return self.fixed
+        if not self.durations:
+            return 1
+        median = float(np.median(self.durations))
+        return int(min(MAX_BATCH, max(1, TARGET_BATCH_S // max(median, 1e-9))))
+
+    def next(self) -> list:
+        """The ids of the next batch (empty when all are handed out)."""
+        ids = self.todo[self.position:self.position + self.size()]
+        self.position += len(ids)
+        return ids
 
 
 def _compute(study, store, points, todo, *, scheduler, workers, threads_per_worker, processes,
@@ -175,8 +205,10 @@ def _compute(study, store, points, todo, *, scheduler, workers, threads_per_work
     client, cluster = _connect(study, scheduler, workers, threads_per_worker, processes, log)
     try:
         threads = sum(client.nthreads().values())
-        size = batch_size or study.execution.get("batch_size") or auto_batch_size(len(todo), threads)
+        fixed = batch_size or study.execution.get("batch_size")
+        batcher = Batcher(todo, int(fixed) if fixed else None)
         reserved = tuple(p.name for p in study.parameters)
+        pending = {}
 
         def submit(ids):
             items = [(i, points[i], study.overrides(points[i]), point_seed(study.seed, i))
@@ -187,13 +219,22 @@ def _compute(study, store, points, todo, *, scheduler, workers, threads_per_work
             pending[future.key] = ids
             return future
 
-        pending = {}
-        log(f"{len(todo)} points in batches of {size} on {threads} worker threads")
+        def refill(queue):
+            window = IN_FLIGHT_PER_THREAD * max(sum(client.nthreads().values()), 1)
+            while len(pending) < window:
+                ids = batcher.next()
+                if not ids:
+                    break
+                queue.add(submit(ids))
+
+        sizing = f"batches of {fixed}" if fixed else f"batches of about {TARGET_BATCH_S:g} s"
+        log(f"{len(todo)} points in {sizing} on {threads} worker threads")
         bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="pt",
                    desc=study.name, disable=not progress, smoothing=0.05, dynamic_ncols=True)
         failed = 0
         with bar:
-            queue = as_completed([submit(ids) for ids in batches(todo, int(size))])
+            queue = as_completed()
+            refill(queue)
             for future in queue:
                 ids = pending.pop(future.key)
                 if future.status == "finished":
@@ -203,10 +244,12 @@ def _compute(study, store, points, todo, *, scheduler, workers, threads_per_work
                         queue.add(submit([i]))
                     continue
                 else:
-                    rows = [_infrastructure_error(ids[0], points[ids[0]], point_seed(study.seed, ids[0]),
-                                                 future)]
+                    rows = [_infrastructure_error(ids[0], points[ids[0]],
+                                                  point_seed(study.seed, ids[0]), future)]
                 future.release()
                 store.write(rows)
+                batcher.record(rows)
+                refill(queue)
                 failed += sum(row["status"] != "ok" for row in rows)
                 bar.set_postfix(failed=failed, refresh=False)
                 bar.update(len(rows))
@@ -238,22 +281,23 @@ def _connect(study, scheduler, workers, threads_per_worker, processes, log):
         return client, None
     n = workers or study.execution.get("workers") or os.cpu_count() or 1
     threads = threads_per_worker or study.execution.get("threads_per_worker") or 1
+    # any free port for the scheduler's HTTP server (8787 may be taken by another cluster)
     cluster = LocalCluster(n_workers=int(n), threads_per_worker=int(threads), processes=processes,
-                           dashboard_address=_dashboard(),
+                           dashboard_address=":0",
                            **({"host": "127.0.0.1"} if processes else {}))
     client = Client(cluster)
     log(f"local cluster: {n} workers as {'processes' if processes else 'threads'}"
-        + (f", dashboard {client.dashboard_link}" if _dashboard() else ""))
+        + (f", dashboard {client.dashboard_link}" if _has_dashboard() else ""))
     return client, cluster
 
 
-def _dashboard():
-    """':0' (any free port) when the dashboard's dependency bokeh is installed, else None."""
+def _has_dashboard() -> bool:
+    """Whether the dashboard's dependency bokeh is installed (else the link shows nothing)."""
     try:
         import bokeh  # noqa: F401
     except ImportError:
-        return None
-    return ":0"
+        return False
+    return True
 
 
 def _infrastructure_error(point_id, point, seed, future) -> dict:
