@@ -55,10 +55,12 @@ def _instance(doc: Document, name: str, fmu: str | None = None) -> dict:
 
 def _params(doc: Document, name: str, fmu: str) -> dict:
     table = _instance(doc, name)
-    defaults = load_spec(fmu).defaults()
+    spec = load_spec(fmu)
+    defaults = spec.defaults()
+    inputs = {v.name for v in spec.of("input")}  # start values of inputs: the co-simulation's
     out = {}
     for key, value in table.items():
-        if key == "fmu":
+        if key == "fmu" or key in inputs:
             continue
         if key not in defaults:
             raise doc.error(f"{fmu} has no parameter {key!r}.", f"components.{name}.{key}",
