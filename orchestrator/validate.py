@@ -772,14 +772,21 @@ def lsim_samples(a, b, c, u: np.ndarray, h: float, hold: str) -> np.ndarray:
 
 def teleoperator_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray, h: float,
                            hold: str) -> np.ndarray:
-    """x_s, xdot_s of the pd teleoperator by scipy.signal.lsim (``hold`` "zoh" or "foh")."""
+    """x_s, xdot_s of the pd teleoperator by scipy: ``hold`` "zoh" or "foh" (signal.lsim) or
+    "bilinear" (signal.cont2discrete + dlsim, from rest: the first inputs must be 0)."""
     from .spec import load_spec
 
     p = {**load_spec("Teleoperator").defaults(), **parameters}
     ms, kp, kd, bs = p["m_s"], p["Kp"], p["Kd"], p["b_s"]
     a = [[0, 1, 0], [-kp / ms, -(kd + bs) / ms, kp / ms], [0, 0, 0]]
     b = [[0, 0], [kd / ms, -1 / ms], [1, 0]]
-    return lsim_samples(a, b, [[1, 0, 0], [0, 1, 0]], np.column_stack([xdot_cmd, f_env]), h, hold)
+    c = [[1, 0, 0], [0, 1, 0]]
+    inputs = np.column_stack([xdot_cmd, f_env])
+    if hold == "bilinear":
+        system = scipy.signal.cont2discrete((np.array(a, float), np.array(b, float),
+                                             np.array(c, float), np.zeros((2, 2))), h, "bilinear")
+        return scipy.signal.dlsim(system, inputs)[1]
+    return lsim_samples(a, b, c, inputs, h, hold)
 
 
 def teleoperator_run(path, parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray,
@@ -805,20 +812,23 @@ def teleoperator_inputs(n: int, h: float, seed: int = 0) -> tuple[np.ndarray, np
     t = np.arange(n) * h
     xdot_cmd = 0.02 * np.sin(2 * math.pi * 1.5 * t) + 0.005 * rng.standard_normal(n)
     f_env = 0.5 * np.sin(2 * math.pi * 3.0 * t + 0.3) + 0.05 * rng.standard_normal(n)
+    xdot_cmd[0] = f_env[0] = 0.0  # from rest (the bilinear reference starts so)
     return xdot_cmd, f_env
 
 
 def check_teleoperator(path, h: float = H, n: int = 1500) -> Outcome:
-    """pd mode against scipy lsim (zero- and first-order hold) and the ideal mode's identities.
+    """pd mode, scheme zoh against scipy lsim (zero- and first-order hold), scheme trapezoid
+    against scipy's bilinear discretisation, and the ideal mode's identities.
 
-    Tolerance 1e-9 relative to the signal range: both sides integrate the same linear system
-    exactly (matrix exponentials), so only rounding separates them.
+    Tolerance 1e-9 relative to the signal range: both sides compute the same linear map
+    (matrix exponentials, resp. the bilinear transform), so only rounding separates them.
     """
     xdot_cmd, f_env = teleoperator_inputs(n, h)
     pd = {"mode": "pd", "m_s": 0.5, "b_s": 1.5, "Kp": 4000.0, "Kd": 200.0}
     errors = {}
-    for hold, derivatives in (("zoh", False), ("foh", True)):
-        got = teleoperator_run(path, pd, xdot_cmd, f_env, h, derivatives)
+    for hold, derivatives in (("zoh", False), ("foh", True), ("bilinear", False)):
+        scheme = "trapezoid" if hold == "bilinear" else "zoh"
+        got = teleoperator_run(path, {**pd, "scheme": scheme}, xdot_cmd, f_env, h, derivatives)
         ref = teleoperator_reference(pd, xdot_cmd, f_env, h, hold)
         errors[hold] = float(max(np.max(np.abs(got[:, i] - ref[:, i])) / np.ptp(ref[:, i])
                                  for i in range(2)))
@@ -954,7 +964,7 @@ def behaviour_checks(name: str, fmus: dict) -> list:
                 fmus["ScatteringLeft"], fmus["ScatteringRight"])))
         return checks
     if name == "Teleoperator":
-        return [("pd vs scipy, ideal", lambda: check_teleoperator(path))]
+        return [("pd vs scipy (zoh, foh, bilinear), ideal", lambda: check_teleoperator(path))]
     if name == "HSI":
         return [("vs scipy (zoh, foh, bilinear)", lambda: check_hsi(path))]
     if name == "Human":

@@ -43,3 +43,38 @@ def test_family_of_m():
         make_environment("EyeTissue", {}, {"parameter": "q", "spread": 0.05, "n": 5})
     with pytest.raises(EnvironmentModelError):
         make_environment("SpringDamper", {"k": -1.0})
+
+
+def test_pd_slave_impedance_matches_python_control():
+    """through_teleoperator against the same loop assembled from python-control transfer
+    functions (slave velocity v_s = C / (m_s s + b_s + C + Z_e) v_cmd, force f_e = Z_e v_s):
+    equal to 1e-10 relative at frequencies across 0.1..1e4 rad/s (rounding only)."""
+    import control
+
+    from orchestrator.analysis.environment import through_teleoperator
+
+    m_s, b_s, Kp, Kd = 0.5, 1.5, 4000.0, 200.0
+    env = make_environment("EyeTissue")
+    s = control.tf("s")
+    Ze = control.tf(*[list(p) for p in env.polys[0]])
+    C = Kd + Kp / s
+    Zt = Ze * C / (m_s * s + b_s + C + Ze)
+    w = np.logspace(-1, 4, 41)
+    expected = np.array([complex(Zt(1j * wk)) for wk in w])
+    got = through_teleoperator(env, m_s, b_s, Kp, Kd).response(1j * w)[0]
+    assert np.max(np.abs(got - expected) / np.abs(expected)) < 1e-10
+
+
+def test_load_case_sees_the_environment_through_a_pd_slave():
+    """A pd teleoperator instance changes the analysed impedance (and so theta of eq. 4); the
+    ideal one does not. Low-frequency check: the PD spring Kp and k act in series."""
+    from orchestrator.analysis.from_config import load_case
+    from orchestrator.config import load_document
+
+    pd = load_case(load_document("configs/variants/section5_pd.toml")).env
+    ideal = load_case(load_document("configs/section5.toml")).env
+    assert pd.teleoperator is not None and ideal.teleoperator is None
+    w = 1e-4
+    z_pd, z_ideal = pd.response([1j * w])[0, 0], ideal.response([1j * w])[0, 0]
+    assert -z_pd.imag * w == pytest.approx(500.0 * 4000.0 / 4500.0, rel=1e-6)
+    assert -z_ideal.imag * w == pytest.approx(500.0, rel=1e-6)

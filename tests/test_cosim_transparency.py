@@ -146,7 +146,8 @@ STEP_RESPONSE = ['components.human.profile="step"', "components.human.t_start=0.
 
 
 @pytest.mark.parametrize("config", ["section5.toml", "eye_surgery.toml", "msd.toml",
-                                    "variants/eye_generalized.toml"])
+                                    "variants/eye_generalized.toml", "variants/section5_pd.toml",
+                                    "variants/eye_pd.toml"])
 def test_shipped_loops_settle_over_long_runs(fmus, config):
     """A step of the intended position, then 60 s: the handle's velocity must decay to the
     rounding floor and stay there (a spectral radius of 1.0004 per step would grow it by e^24
@@ -159,3 +160,23 @@ def test_shipped_loops_settle_over_long_runs(fmus, config):
     n = len(x)
     q = [x[k * n // 4:(k + 1) * n // 4].max() for k in range(4)]
     assert q[1] < 1e-3 * q[0] and q[3] < 1e-6 * q[0], q
+
+
+THETA_FOR_ZE_ALONE = -1.4025422086044537  # eq. (4) for Table 1's B and Z_e = 500/s + 20
+
+
+@pytest.mark.parametrize("overrides", [
+    [f"components.{side}.theta={THETA_FOR_ZE_ALONE}" for side in ("scattering_l", "scattering_r")],
+    ['components.teleoperator.scheme="zoh"']])
+def test_pd_loop_needs_sigma_t_design_and_a_passive_slave(fmus, overrides):
+    """configs/variants/section5_pd.toml settles (test above) with theta from eq. (4) for
+    Sigma_t (PD slave + environment) and the trapezoidal slave. Either design flaw alone makes
+    the same loop diverge: theta computed for Z_e alone (the environment's delta_e = 20, which
+    the slave hides), or the slave integrated with its inputs held (not passive in discrete
+    time). Divergence shows as growth by > 1e6 or a non-finite signal within 20 s."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = simulate(CONFIGS / "variants" / "section5_pd.toml", overrides + ["simulation.stop=20.0"],
+                          raise_errors=False)
+    x = np.abs(result["hsi.xdot_m"])
+    assert result.error is not None or x[-1000:].max() > 1e6 * x[:1000].max()

@@ -9,13 +9,16 @@ H = 1e-3
 PD = {"mode": "pd", "m_s": 0.5, "b_s": 1.5, "Kp": 4000.0, "Kd": 200.0}
 
 
-@pytest.mark.parametrize("hold, derivatives", [("zoh", False), ("foh", True)])
-def test_pd_against_scipy_lsim(fmu, hold, derivatives):
-    """Exact integration with inputs held (ZOH) or linear between samples (FOH, from input
-    derivatives) equals scipy.signal.lsim to 1e-9 of the signal range (both integrate the
-    same linear system with matrix exponentials; only rounding separates them)."""
+@pytest.mark.parametrize("hold, derivatives, scheme", [("zoh", False, "zoh"), ("foh", True, "zoh"),
+                                                      ("bilinear", False, "trapezoid")])
+def test_pd_against_scipy(fmu, hold, derivatives, scheme):
+    """scheme zoh: exact integration with inputs held (ZOH) or linear between samples (FOH,
+    from input derivatives) equals scipy.signal.lsim; scheme trapezoid (the default) equals
+    scipy's bilinear discretisation. 1e-9 of the signal range: both sides compute the same
+    linear map, only rounding separates them."""
     xdot_cmd, f_env = V.teleoperator_inputs(2000, H, seed=3)
-    got = V.teleoperator_run(fmu("Teleoperator"), PD, xdot_cmd, f_env, H, derivatives)
+    got = V.teleoperator_run(fmu("Teleoperator"), {**PD, "scheme": scheme}, xdot_cmd, f_env, H,
+                             derivatives)
     ref = V.teleoperator_reference(PD, xdot_cmd, f_env, H, hold)
     for i in range(2):
         assert np.max(np.abs(got[:, i] - ref[:, i])) <= 1e-9 * np.ptp(ref[:, i])
@@ -28,6 +31,17 @@ def test_holds_differ():
     zoh = V.teleoperator_reference(PD, xdot_cmd, f_env, H, "zoh")
     foh = V.teleoperator_reference(PD, xdot_cmd, f_env, H, "foh")
     assert np.max(np.abs(zoh[:, 1] - foh[:, 1])) > 1e-4 * np.ptp(zoh[:, 1])
+
+
+def test_pd_trapezoid_is_passive(fmu):
+    """The trapezoidal pd slave with a zero velocity command, seen from the environment, is an
+    impedance f_env -> -xdot_s whose bilinear image keeps Re >= 0: the energy the environment
+    puts in, -h sum(f_env xdot_s), never goes negative from rest (5 random force sequences)."""
+    for seed in range(5):
+        f_env = np.random.default_rng(seed).normal(size=1500)
+        f_env[0] = 0.0
+        got = V.teleoperator_run(fmu("Teleoperator"), PD, np.zeros_like(f_env), f_env, H, False)
+        assert np.cumsum(-f_env * got[:, 1]).min() * H >= -1e-15
 
 
 def test_pd_static_deflection(fmu):

@@ -14,14 +14,14 @@ int model_setup(Component *c) {
     if (!(check_nonneg(c, "m", m) & check_nonneg(c, "k", k) & check_nonneg(c, "d", d) &
           check_positive(c, "M", M) & check_nonneg(c, "K", K) & check_nonneg(c, "D", D)))
         return 1;
-    lti_init(e, 3); /* x = (y, X, V) */
+    lti_init(e, 3, 1); /* x = (y, X, V) */
     e->A[0][2] = -1.0;
     e->A[1][2] = 1.0;
     e->A[2][0] = k / M;
     e->A[2][1] = -K / M;
     e->A[2][2] = -(d + D) / M;
-    e->B[0] = 1.0;
-    e->B[2] = d / M;
+    e->B[0][0] = 1.0;
+    e->B[2][0] = d / M;
     e->C[0] = k;
     e->C[2] = -d;
     e->D = d;
@@ -35,6 +35,6 @@ void model_outputs(Component *c) {
 
 int model_step(Component *c, double t, double h) {
     (void)t;
-    lti_commit(&c->m.env, R(xdot_s), h);
+    lti_commit(&c->m.env, &R(xdot_s), h);
     return 0;
 }

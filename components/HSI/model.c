@@ -53,10 +53,10 @@ int model_setup(Component *c) {
     c->m.zoh = zoh;
     c->m.x = R(x0);
     c->m.v = R(v0);
-    lti_init(e, 2); /* x' = v, v' = (u - b_d v)/m_d */
+    lti_init(e, 2, 1); /* x' = v, v' = (u - b_d v)/m_d */
     e->A[0][1] = 1.0;
     e->A[1][1] = -R(b_d) / R(m_d);
-    e->B[1] = 1.0 / R(m_d);
+    e->B[1][0] = 1.0 / R(m_d);
     e->x[0] = R(x0);
     e->x[1] = R(v0);
     return 0;
@@ -67,7 +67,8 @@ void model_outputs(Component *c) {
         R(x_m) = c->m.x;
         R(xdot_m) = c->m.v;
     } else {
-        lti_complete(&c->m.trap, R(f_h) - R(f_m));
+        double u = R(f_h) - R(f_m);
+        lti_complete(&c->m.trap, &u);
         R(x_m) = c->m.trap.x_now[0];
         R(xdot_m) = c->m.trap.x_now[1];
     }
@@ -78,7 +79,8 @@ int model_step(Component *c, double t, double h) {
     double m, z, p1, p2, p3, g0, g1, v;
     (void)t;
     if (!c->m.zoh) {
-        lti_commit(&c->m.trap, R(f_h) - R(f_m), h);
+        double u = R(f_h) - R(f_m);
+        lti_commit(&c->m.trap, &u, h);
         return 0;
     }
     m = R(m_d);

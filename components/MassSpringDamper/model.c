@@ -8,8 +8,8 @@ int model_setup(Component *c) {
     LtiEnv *e = &c->m.env;
     if (!(check_nonneg(c, "m", R(m)) & check_nonneg(c, "b", R(b)) & check_nonneg(c, "k", R(k))))
         return 1;
-    lti_init(e, 1);
-    e->B[0] = 1.0;
+    lti_init(e, 1, 1);
+    e->B[0][0] = 1.0;
     e->C[0] = R(k);
     e->D = R(b);
     e->mass = R(m);
@@ -22,6 +22,6 @@ void model_outputs(Component *c) {
 
 int model_step(Component *c, double t, double h) {
     (void)t;
-    lti_commit(&c->m.env, R(xdot_s), h);
+    lti_commit(&c->m.env, &R(xdot_s), h);
     return 0;
 }

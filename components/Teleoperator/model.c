@@ -3,7 +3,9 @@
  *   mode pd:    m_s xddot_s = Kd (xdot_cmd - xdot_s) + Kp (x_cmd - x_s) - b_s xdot_s - f_env,
  *               x_cmd' = xdot_cmd, f_e = f_env (the measured force).
  * The pd system z = (x_s, xdot_s, x_cmd), z' = A z + G w with w = (xdot_cmd, f_env), is
- * integrated exactly over each step with the inputs held (zero-order hold) or, when the
+ * integrated by the trapezoidal rule completed at the new inputs (scheme = trapezoid, the
+ * default: the bilinear image of the continuous system, passive in discrete time like the
+ * HSI and the environments; components/common/lti_env) or (scheme = zoh) exactly over each step with the inputs held (zero-order hold) or, when the
  * importer gives their derivatives, varying linearly (first-order hold): with the augmented
  * state (z, w, w'), z(t + h) is the first block row of expm([[A, G, 0], [0, 0, I], [0, 0, 0]] h)
  * applied to (z, w, w'). */
@@ -71,6 +73,12 @@ int model_setup(Component *c) {
     int ok;
     memset(m, 0, sizeof *m);
     m->h_cached = -1.0;
+    if (!strcmp(S(scheme), "trapezoid")) m->zoh = 0;
+    else if (!strcmp(S(scheme), "zoh")) m->zoh = 1;
+    else {
+        log_error(c, "parameter scheme = '%s' is unknown: use 'trapezoid' or 'zoh'", S(scheme));
+        return 1;
+    }
     if (!strcmp(S(mode), "ideal")) m->pd = 0;
     else if (!strcmp(S(mode), "pd")) m->pd = 1;
     else {
@@ -84,8 +92,19 @@ int model_setup(Component *c) {
         ok &= check_nonneg(c, "m_s", R(m_s));
     }
     if (!ok) return 1;
-    lti_init(&m->track, 0);
-    if (m->pd) { /* rows: x_s, xdot_s, x_cmd, xdot_cmd, f_env, d xdot_cmd/dt, d f_env/dt */
+    lti_init(&m->track, 0, 1);
+    if (m->pd && !m->zoh) { /* x_s' = xdot_s, m_s xdot_s' = ..., x_cmd' = xdot_cmd */
+        LtiEnv *e = &m->track;
+        double ms = R(m_s);
+        lti_init(e, 3, 2);
+        e->A[0][1] = 1.0;
+        e->A[1][0] = -R(Kp) / ms;
+        e->A[1][1] = -(R(Kd) + R(b_s)) / ms;
+        e->A[1][2] = R(Kp) / ms;
+        e->B[1][0] = R(Kd) / ms;
+        e->B[1][1] = -1.0 / ms;
+        e->B[2][0] = 1.0;
+    } else if (m->pd) { /* rows: x_s, xdot_s, x_cmd, xdot_cmd, f_env, d xdot_cmd/dt, d f_env/dt */
         double ms = R(m_s);
         m->A[0][1] = 1.0;
         m->A[1][0] = -R(Kp) / ms;
@@ -102,7 +121,12 @@ int model_setup(Component *c) {
 
 void model_outputs(Component *c) {
     ModelData *m = &c->m;
-    if (m->pd) {
+    if (m->pd && !m->zoh) {
+        const double w[2] = {R(xdot_cmd), R(f_env)};
+        lti_complete(&m->track, w);
+        R(x_s) = m->track.x_now[0];
+        R(xdot_s) = m->track.x_now[1];
+    } else if (m->pd) {
         R(x_s) = m->z[0];
         R(xdot_s) = m->z[1];
     } else {
@@ -117,7 +141,12 @@ int model_step(Component *c, double t, double h) {
     ModelData *m = &c->m;
     (void)t;
     if (!m->pd) {
-        lti_commit(&m->track, R(xdot_cmd), h);
+        lti_commit(&m->track, &R(xdot_cmd), h);
+        return 0;
+    }
+    if (!m->zoh) {
+        const double w[2] = {R(xdot_cmd), R(f_env)};
+        lti_commit(&m->track, w, h);
         return 0;
     }
     if (h > 0.0) {

@@ -5,7 +5,9 @@
 
 typedef struct {
     int pd;                               /* 0: ideal, 1: pd */
-    LtiEnv track;                         /* ideal: trapezoidal x_s of xdot_cmd */
+    int zoh;                              /* pd: 1 exact with held inputs, 0 trapezoid */
+    LtiEnv track;                         /* ideal: trapezoidal x_s of xdot_cmd;
+                                             pd trapezoid: state (x_s, xdot_s, x_cmd) */
     double z[TELEOP_N];                   /* pd state at the current communication point */
     double A[TELEOP_AUG][TELEOP_AUG];     /* augmented generator (first-order-hold inputs) */
     double h_cached;

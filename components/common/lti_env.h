@@ -14,25 +14,27 @@
 #ifndef TELECOSIM_LTI_ENV_H
 #define TELECOSIM_LTI_ENV_H
 
-#define LTI_MAX 3
+#define LTI_MAX 3    /* states */
+#define LTI_MAX_IN 2 /* inputs */
 
 typedef struct {
-    int n;
-    double A[LTI_MAX][LTI_MAX], B[LTI_MAX], C[LTI_MAX], D, mass;
+    int n, ni;
+    double A[LTI_MAX][LTI_MAX], B[LTI_MAX][LTI_MAX_IN], C[LTI_MAX], D, mass;
     double x[LTI_MAX], pos;          /* committed at the last communication point */
-    double x_now[LTI_MAX], pos_now;  /* at the current point, given the current input */
-    double v_prev, h_prev;
+    double x_now[LTI_MAX], pos_now;  /* at the current point, given the current inputs */
+    double u_prev[LTI_MAX_IN], h_prev;
     int has_prev;
-    double h_cached, N[LTI_MAX][LTI_MAX], G[LTI_MAX]; /* x_now = N x + G (v_prev + v) */
+    double h_cached, N[LTI_MAX][LTI_MAX], G[LTI_MAX][LTI_MAX_IN]; /* x_now = N x + G (u_prev + u) */
 } LtiEnv;
 
-/* clear the state and set a model of n states (matrices then filled by the caller) */
-void lti_init(LtiEnv *e, int n);
-/* complete the state (x_now, pos_now) at the current communication point for input v */
-void lti_complete(LtiEnv *e, double v);
-/* force and position at the current communication point for input v (and dv/dt if has_dv) */
+/* clear the state and set a model of n states and ni inputs (matrices filled by the caller) */
+void lti_init(LtiEnv *e, int n, int ni);
+/* complete the state (x_now, and pos_now = integral of input 0) at the current communication
+ * point for the inputs u[0..ni-1] */
+void lti_complete(LtiEnv *e, const double *u);
+/* environment (ni = 1): force and position at the current point for input v (dv/dt if has_dv) */
 void lti_output(LtiEnv *e, double v, double dv, int has_dv, double *force, double *position);
-/* commit the current point (after lti_output with the same v) and start a step of size h */
-void lti_commit(LtiEnv *e, double v, double h);
+/* commit the current point (completed with the same u) and start a step of size h */
+void lti_commit(LtiEnv *e, const double *u, double h);
 
 #endif

@@ -2,12 +2,14 @@
 transfer functions, optionally as a family over one parameter (eq. 14: the eye's +-5 % ``m``).
 
 Each model is the impedance that the component's ``spec.toml`` describes (velocity in, force
-out); missing parameters take the spec's start value.
+out); missing parameters take the spec's start value. :func:`through_teleoperator` gives the
+impedance that the right scattering block really sees when a PD slave stands between it and
+the environment (the paper's ``Sigma_t`` "comprising the environment and teleoperator").
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,6 +67,8 @@ class Environment:
         That parameter's values (the nominal value alone when there is no family).
     polys : tuple of (ndarray, ndarray)
         ``(num, den)`` coefficients (highest power first) per family member.
+    teleoperator : dict or None
+        PD slave parameters when the impedance is seen through it (:func:`through_teleoperator`).
     """
 
     fmu: str
@@ -72,6 +76,7 @@ class Environment:
     family: str | None = None
     values: tuple = ()
     polys: tuple = field(default=(), repr=False)
+    teleoperator: dict | None = None
 
     @property
     def size(self) -> int:
@@ -156,3 +161,34 @@ def make_environment(fmu: str, params: dict | None = None, family: dict | None =
         polys.append((num, np.asarray(den, dtype=float)))
     vals = tuple(float(v) for v in values) if name else ()
     return Environment(fmu=fmu, params=full, family=name, values=vals, polys=tuple(polys))
+
+
+def through_teleoperator(env: Environment, m_s: float, b_s: float, Kp: float, Kd: float) -> Environment:
+    """The impedance ``xdot_cmd -> f_e`` of a PD slave in contact with ``env``.
+
+    The Teleoperator component's pd mode, ``m_s xddot_s = C (xdot_cmd - xdot_s) - b_s xdot_s -
+    f_e`` with ``C = Kd + Kp/s`` and ``f_e = Z_e xdot_s``, gives
+
+        Z_t = Z_e C / (m_s s + b_s + C + Z_e),
+
+    and with ``Z_e = n/d``: ``Z_t = n (Kd s + Kp) / (s d (m_s s + b_s) + d (Kd s + Kp) + s n)``.
+    Its IF-OFP indices, not the bare environment's, decide ``theta`` (eq. 4) and the
+    stability test: a PD slave hides the environment's damping at high frequency.
+
+    Examples
+    --------
+    >>> env = through_teleoperator(make_environment("SpringDamper", {"k": 500.0, "b": 20.0}),
+    ...                            m_s=0.5, b_s=0.0, Kp=4000.0, Kd=200.0)
+    >>> z = complex(env.response([1e-6j])[0, 0])   # springs in series: 500 * 4000 / 4500
+    >>> round(-z.imag * 1e-6, 3)
+    444.444
+    """
+    C = np.array([Kd, Kp], dtype=float)
+    polys = []
+    for num, den in env.polys:
+        t_num = np.polymul(num, C)
+        t_den = np.polyadd(np.polyadd(np.polymul([1.0, 0.0], np.polymul(den, [m_s, b_s])),
+                                      np.polymul(den, C)), np.polymul([1.0, 0.0], num))
+        polys.append((np.trim_zeros(t_num, "f"), np.trim_zeros(t_den, "f")))
+    return replace(env, polys=tuple(polys),
+                   teleoperator={"m_s": m_s, "b_s": b_s, "Kp": Kp, "Kd": Kd})

@@ -16,7 +16,8 @@ import numpy as np
 from ..config import Document
 from ..spec import load_spec
 from .cost import KINDS, Grid, GridError
-from .environment import MODELS, Environment, EnvironmentModelError, make_environment
+from .environment import (MODELS, Environment, EnvironmentModelError, make_environment,
+                          through_teleoperator)
 from .operator import operator_admittance
 
 OPTIMIZE_DEFAULTS = {"class": "diagonal", "bounds": "nonneg", "b_max": 100.0, "seed": 0,
@@ -93,7 +94,8 @@ def load_grid(doc: Document) -> Grid:
 
 
 def load_environment(doc: Document) -> Environment:
-    """``Z_e`` (family) of the ``environment`` instance."""
+    """``Z_e`` (family) of the ``environment`` instance, seen through the ``teleoperator``
+    instance when that is a PD slave (``Sigma_t``, :func:`through_teleoperator`)."""
     fmu = _instance(doc, "environment").get("fmu")
     if fmu not in MODELS:
         raise doc.error(f"the analysis has no impedance model for fmu {fmu!r}.", "components.environment.fmu",
@@ -108,10 +110,16 @@ def load_environment(doc: Document) -> Environment:
             raise doc.error(f"{fmu} has no parameter {family['parameter']!r}.", "environment_family.parameter",
                             f"use one of {', '.join(MODELS[fmu][0])}.")
     try:
-        return make_environment(fmu, params, family)
+        env = make_environment(fmu, params, family)
     except EnvironmentModelError as exc:
         raise doc.error(f"{exc}.", "environment_family" if family else "components.environment",
                         "use non-negative parameters and 0 <= spread < 1.") from None
+    if doc.get("components.teleoperator") is None:
+        return env
+    slave = {**load_spec("Teleoperator").defaults(), **_params(doc, "teleoperator", "Teleoperator")}
+    if slave["mode"] != "pd":
+        return env
+    return through_teleoperator(env, *(float(slave[k]) for k in ("m_s", "b_s", "Kp", "Kd")))
 
 
 def load_optimize(doc: Document) -> dict:
