@@ -252,3 +252,13 @@ kind = "python"
     assert study.overrides(points[0]) == {"components.environment.k": expected_k[0],
                                           "components.environment.b": 1.0,
                                           "components.environment.m": 0.5}
+
+
+def test_unreachable_scheduler_leaves_no_store(tmp_path, monkeypatch):
+    from orchestrator.study import execute
+
+    monkeypatch.setattr(execute, "CONNECT_TIMEOUT", 2.0)   # nothing listens there: fail fast
+    study = load_study(write_study(tmp_path, n=2))
+    with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
+        run_study(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", progress=False)
+    assert not (tmp_path / "out" / "results.sqlite").exists()

@@ -38,6 +38,8 @@ DURATION_WINDOW = 200
 
 #: Seconds to wait for the first worker of an existing scheduler.
 WORKER_TIMEOUT = 120.0
+#: Seconds to wait for an existing scheduler to answer.
+CONNECT_TIMEOUT = 30.0
 
 
 @dataclass
@@ -129,10 +131,8 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
     kinds.check(study)
     out = output_dir(study, out)
     path = out / STORE_NAME
-    if resume and path.exists():
-        store = Store.open(path, study)
-    else:
-        store = Store.create(path, study)
+    created = not (resume and path.exists())
+    store = Store.create(path, study) if created else Store.open(path, study)
     points = study.points()
     result = StudyRun(out=out, store=path, n_points=len(points))
     try:
@@ -157,8 +157,15 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
             from .plots import make_plots
 
             result.plots = make_plots(study, store.frame(), out)
-    finally:
+    except BaseException:
+        # a new store that received nothing (e.g. the scheduler was unreachable) is removed,
+        # so that the same command can simply be run again
+        empty = created and not store.counts()
         store.close()
+        if empty:
+            path.unlink()
+        raise
+    store.close()
     return result
 
 
@@ -265,7 +272,7 @@ def _connect(study, scheduler, workers, threads_per_worker, processes, log):
 
     if scheduler:
         try:
-            client = Client(scheduler, timeout=30)
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError) as exc:
             raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {exc}", study.path,
                               None, None, "start one with `dask scheduler` (and `dask worker "
