@@ -23,8 +23,10 @@ co-simulation only through their public APIs (:func:`orchestrator.analysis.from_
     ``round_trip``.
 ``cosim``
     Options: ``force`` (signal, default ``"environment.f_e"``), ``impedance_at`` (rad/s list,
-    or ``"multisine"``: the Human's multisine frequencies), ``t_from`` (start of the impedance
-    fit, s; default half the run), ``settling`` (``{signal, band}``: the last time the signal
+    or ``"multisine"``: the Human's multisine frequencies; the displayed impedance is fitted
+    from ``hsi.xdot_m`` and ``scattering_l.f_m`` by
+    :func:`orchestrator.transparency.estimate_impedance`), ``t_from`` (start of that fit, s;
+    default half the run), ``settling`` (``{signal, band}``: the last time the signal
     is farther than ``band * max |signal - final|`` from its final value), ``design``
     (``{class, bounds}``, defaults from the config's ``[optimize]``: points whose
     ``scattering_l`` is ``mode = "generalized"`` first get the certified optimum of ``B`` and
