@@ -30,6 +30,7 @@ study whose results would differ, while execution, output and plot settings may 
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import keyword
@@ -190,8 +191,6 @@ def apply_point(base: dict, assignments: dict) -> dict:
     Values are assigned as Python objects (numbers stay numbers, no TOML re-parsing), which is
     why this is not :func:`orchestrator.config.apply_overrides` (that one parses text).
     """
-    import copy
-
     data = copy.deepcopy(base)
     for key, value in assignments.items():
         parts = key.split(".")

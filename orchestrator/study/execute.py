@@ -286,7 +286,7 @@ def _connect(study, scheduler, workers, threads_per_worker, processes, log):
                               f"start workers with `dask worker {scheduler}`.") from None
         log(f"connected to {scheduler}")
         return client, None
-    n = workers or study.execution.get("workers") or os.cpu_count() or 1
+    n = workers or study.execution.get("workers") or _cores()
     threads = threads_per_worker or study.execution.get("threads_per_worker") or 1
     # any free port for the scheduler's HTTP server (8787 may be taken by another cluster)
     cluster = LocalCluster(n_workers=int(n), threads_per_worker=int(threads), processes=processes,
@@ -296,6 +296,14 @@ def _connect(study, scheduler, workers, threads_per_worker, processes, log):
     log(f"local cluster: {n} workers as {'processes' if processes else 'threads'}"
         + (f", dashboard {client.dashboard_link}" if _has_dashboard() else ""))
     return client, cluster
+
+
+def _cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS tells, else all)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def _has_dashboard() -> bool:
