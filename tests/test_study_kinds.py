@@ -123,3 +123,15 @@ def test_shipped_studies_are_valid(path):
     for spec in study.plots:
         axes = ["x", "y"] if spec.get("kind", "heatmap") == "heatmap" else ["x"]
         assert {spec[axis] for axis in axes} <= names
+
+
+def test_settling_time_of_a_first_order_step():
+    """1 - exp(-t/tau) enters a 2 % band of its final value at tau ln 50 (to one sample)."""
+    from orchestrator.study.kinds import settling_time
+
+    tau, dt = 0.3, 1e-4
+    t = np.arange(0.0, 30 * tau, dt)
+    y = 1 - np.exp(-t / tau)
+    # the final value is 1 - exp(-30) and the largest deviation |y(0) - final| = 1 - exp(-30)
+    assert settling_time(t, y, 0.02) == pytest.approx(tau * np.log(50), abs=dt)
+    assert settling_time(t, np.ones_like(t)) == 0.0

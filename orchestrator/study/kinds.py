@@ -137,11 +137,8 @@ def cosim(config, point, seed, options):
                     "channel_energy_max": float(channel.max())})
     settling = options.get("settling")
     if settling and len(times):
-        signal = result[settling["signal"]]
-        deviation = np.abs(signal - signal[-1])
-        outside = np.nonzero(deviation > settling.get("band", 0.02) * deviation.max())[0]
-        # the last sample has deviation 0, so outside[-1] + 1 is always a sample
-        out["settling_time"] = float(times[outside[-1] + 1] - times[0]) if outside.size else 0.0
+        out["settling_time"] = settling_time(times, result[settling["signal"]],
+                                             settling.get("band", 0.02))
     frequencies = options.get("impedance_at")
     if frequencies and result.error is None:
         if frequencies == "multisine":
@@ -152,6 +149,20 @@ def cosim(config, point, seed, options):
         out.update({"Zh_w": [float(w) for w in frequencies], "Zh_abs": np.abs(Z).tolist(),
                     "Zh_phase_deg": np.degrees(np.angle(Z)).tolist()})
     return out
+
+
+def settling_time(times, signal, band: float = 0.02) -> float:
+    """Time from the start after which ``signal`` stays within ``band`` of its final value.
+
+    The band is relative to the largest deviation from the final value over the record:
+    the result is the first sample after the last one with ``|signal - final| > band * max``.
+    0 when the signal never leaves the band (e.g. a constant).
+    """
+    times, signal = np.asarray(times, float), np.asarray(signal, float)
+    deviation = np.abs(signal - signal[-1])
+    outside = np.nonzero(deviation > band * deviation.max())[0]
+    # the last sample has deviation 0, so outside[-1] + 1 is always a sample
+    return float(times[outside[-1] + 1] - times[0]) if outside.size else 0.0
 
 
 def _with_optimum(config, design):
