@@ -7,6 +7,7 @@ accessor macros), so the two can never disagree.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import tomllib
 from dataclasses import dataclass, field
@@ -88,12 +89,21 @@ def component_names() -> list[str]:
 
 
 def load_spec(name_or_path: str | Path) -> Spec:
-    """Load and check a component spec by component name or path to its ``spec.toml``."""
+    """Load and check a component spec by component name or path to its ``spec.toml``.
+
+    Parsed once per file version (cached on path and modification time); treat the result
+    as read-only."""
     path = Path(name_or_path)
     if not path.suffix:
         path = COMPONENTS_DIR / str(name_or_path) / "spec.toml"
     if not path.is_file():
         raise SpecError(f"no component spec at {path}; known components: {', '.join(component_names())}")
+    return _parse_spec(path.resolve(), path.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _parse_spec(path: Path, mtime_ns: int) -> Spec:
+    """The spec in ``path`` (``mtime_ns`` only keys the cache)."""
     raw = tomllib.loads(path.read_text())
     model = raw.get("model", {})
     variables = []
