@@ -81,12 +81,17 @@ def main(argv=None) -> dict:
     build_all()
     build_engine()
     plan = plan_of(Path(args.config))
-    compiled, trace_c = timed(plan, run_plan, args.repeat)
+    bare_plan = plan_of(Path(args.config))
+    bare_plan.record = np.empty(0, dtype=np.int64)
+    bare_plan.record_names, bare_plan.record_units = [], []
+    timed(plan, run_plan, 3)  # warm-up, untimed: the first runs pay lazy binding, cold caches
+    compiled, bare, trace_c = [], [], None
+    for _ in range(args.repeat):  # interleaved, so both see the same machine
+        rate, trace_c = timed(plan, run_plan, 1)
+        compiled += rate
+        bare += timed(bare_plan, run_plan, 1)[0]
     python, trace_p = timed(plan, python_run, args.python_repeat)
     identical = trace_c.data.tobytes() == trace_p.data.tobytes()
-    plan.record = np.empty(0, dtype=np.int64)
-    plan.record_names, plan.record_units = [], []
-    bare, _ = timed(plan, run_plan, args.repeat)
 
     result = {
         "config": str(args.config), "steps": plan.n_steps, "instances": len(plan.instances),
