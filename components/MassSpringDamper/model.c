@@ -3,6 +3,7 @@
  * trapezoidal (Tustin), the mass term uses the input derivative or a backward difference
  * (components/common/lti_env.h). */
 #include "runtime.h"
+#include "environment_hooks.h"
 
 int model_setup(Component *c) {
     LtiEnv *e = &c->m.env;
@@ -13,15 +14,5 @@ int model_setup(Component *c) {
     e->C[0] = R(k);
     e->D = R(b);
     e->mass = R(m);
-    return 0;
-}
-
-void model_outputs(Component *c) {
-    lti_output(&c->m.env, R(xdot_s), DER(xdot_s), HAS_DER(xdot_s), &R(f_e), &R(x_e));
-}
-
-int model_step(Component *c, double t, double h) {
-    (void)t;
-    lti_commit(&c->m.env, &R(xdot_s), h);
     return 0;
 }

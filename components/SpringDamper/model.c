@@ -1,5 +1,6 @@
 /* SpringDamper: Z_e(s) = k/s + b. State: spring deflection x (dx/dt = v), f = k x + b v. */
 #include "runtime.h"
+#include "environment_hooks.h"
 
 int model_setup(Component *c) {
     LtiEnv *e = &c->m.env;
@@ -8,15 +9,5 @@ int model_setup(Component *c) {
     e->B[0][0] = 1.0;
     e->C[0] = R(k);
     e->D = R(b);
-    return 0;
-}
-
-void model_outputs(Component *c) {
-    lti_output(&c->m.env, R(xdot_s), DER(xdot_s), HAS_DER(xdot_s), &R(f_e), &R(x_e));
-}
-
-int model_step(Component *c, double t, double h) {
-    (void)t;
-    lti_commit(&c->m.env, &R(xdot_s), h);
     return 0;
 }
