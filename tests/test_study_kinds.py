@@ -135,3 +135,15 @@ def test_settling_time_of_a_first_order_step():
     # the final value is 1 - exp(-30) and the largest deviation |y(0) - final| = 1 - exp(-30)
     assert settling_time(t, y, 0.02) == pytest.approx(tau * np.log(50), abs=dt)
     assert settling_time(t, np.ones_like(t)) == 0.0
+
+
+def test_force_growth_separates_growing_from_decaying_records():
+    """exp(+t) sin grows (ratio ~ e^{3/4 T}), exp(-t) sin decays; a pure sine stays at ~1."""
+    from orchestrator.study.kinds import force_growth
+
+    t = np.linspace(0.0, 8.0, 8001)
+    wave = np.sin(20.0 * t)
+    assert force_growth(np.exp(t) * wave) == pytest.approx(np.exp(8.0 - 2.0), rel=0.05)
+    assert force_growth(np.exp(-t) * wave) < 1e-2
+    assert force_growth(wave) == pytest.approx(1.0, abs=1e-3)
+    assert force_growth(np.zeros(100)) is None and force_growth(np.ones(4)) is None

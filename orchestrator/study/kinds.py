@@ -130,7 +130,8 @@ def cosim(config, point, seed, options):
     channel = result.energy.get("E:channel")
     out.update({"sim_error": result.summary["error"],
                 "sim_time": float(times[-1] - times[0]) if len(times) else 0.0,
-                "peak_force": float(np.max(np.abs(force))) if len(force) else None})
+                "peak_force": float(np.max(np.abs(force))) if len(force) else None,
+                "force_growth": force_growth(force)})
     if channel is not None and len(channel):
         out.update({"channel_energy_final": float(channel[-1]),
                     "channel_energy_min": float(channel.min()),
@@ -149,6 +150,20 @@ def cosim(config, point, seed, options):
         out.update({"Zh_w": [float(w) for w in frequencies], "Zh_abs": np.abs(Z).tolist(),
                     "Zh_phase_deg": np.degrees(np.angle(Z)).tolist()})
     return out
+
+
+def force_growth(force) -> float | None:
+    """Peak ``|force|`` over the last quarter of the record divided by that over the first.
+
+    A bounded (settling or steadily driven) loop gives about 1 or less; a diverging one grows
+    without bound (compare DESIGN.md: judge stability by long runs). None for records shorter
+    than 8 samples or a first quarter that is identically 0.
+    """
+    force = np.abs(np.asarray(force, float))
+    quarter = len(force) // 4
+    if quarter < 2 or not force[:quarter].max() > 0:
+        return None
+    return float(force[-quarter:].max() / force[:quarter].max())
 
 
 def settling_time(times, signal, band: float = 0.02) -> float:
