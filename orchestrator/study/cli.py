@@ -26,7 +26,8 @@ from ..cli import user_errors
               help="Points per Dask task (default: automatic).")
 @click.option("--set", "overrides", multiple=True, metavar="DOTTED.PATH=VALUE",
               help="Override a value of the study file, e.g. --set task.restarts=5.")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@click.option("--no-progress", is_flag=True,
+              help="No progress bar (it is off anyway when stderr is not a terminal).")
 @user_errors
 def study(study_file, scheduler, workers, threads_per_worker, out, resume, retry_failed,
           batch_size, overrides, no_progress):
@@ -46,7 +47,7 @@ def study(study_file, scheduler, workers, threads_per_worker, out, resume, retry
         run = run_study(definition, out, scheduler=scheduler, workers=workers,
                         threads_per_worker=threads_per_worker, resume=resume,
                         retry_failed=retry_failed, batch_size=batch_size,
-                        progress=not no_progress, log=echo)
+                        progress=not no_progress and sys.stderr.isatty(), log=echo)
     except KeyboardInterrupt:
         echo(f"interrupted: the finished points are in {output_dir(definition, out)}; "
              f"continue with: telecosim study {study_file} --resume"
