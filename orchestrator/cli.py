@@ -24,6 +24,9 @@ def user_errors(func):
         except (ConfigError, BuildError) as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(2)
+        except OSError as exc:  # e.g. an output directory that cannot be created or written
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(2)
 
     return wrapper
 

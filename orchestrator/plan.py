@@ -209,20 +209,20 @@ class Plan:
     def instantiate(self) -> None:
         """Load, instantiate and initialise every FMU (raises :class:`FMUError`)."""
         from fmpy import extract, read_model_description
-        from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
 
         for inst in self.instances:
             description = read_model_description(str(inst.fmu_path))
             inst.unzip_dir = Path(extract(str(inst.fmu_path),
                                           tempfile.mkdtemp(prefix=f"telecosim-{inst.name}-")))
-            inst.slave = FMU2Slave(guid=description.guid, unzipDirectory=str(inst.unzip_dir),
-                                   modelIdentifier=description.coSimulation.modelIdentifier,
-                                   instanceName=inst.name)
             inst.messages.clear()
-            inst._callbacks = _callbacks(inst.messages)
-            function = "fmi2Instantiate"
+            function = "loading the FMU's shared library"
             try:
+                inst.slave = FMU2Slave(guid=description.guid, unzipDirectory=str(inst.unzip_dir),
+                                       modelIdentifier=description.coSimulation.modelIdentifier,
+                                       instanceName=inst.name)
+                inst._callbacks = _callbacks(inst.messages)
+                function = "fmi2Instantiate"
                 inst.slave.instantiate(callbacks=inst._callbacks)
                 function = "fmi2SetupExperiment"
                 inst.slave.setupExperiment(startTime=self.start)
@@ -233,7 +233,7 @@ class Plan:
                     getattr(inst.slave, f"set{vtype}")([vr], [value])
                 function = "fmi2ExitInitializationMode"
                 inst.slave.exitInitializationMode()
-            except (FMICallException, Exception) as exc:  # fmpy raises plain Exception on instantiate
+            except Exception as exc:  # fmpy raises FMICallException, or a plain Exception on loading
                 raise FMUError(inst.name, function, list(inst.messages) or [str(exc)]) from None
 
     def free(self) -> None:

@@ -33,15 +33,20 @@ def _report(result, out: Path) -> None:
 
 
 def _simulate_and_write(config, overrides, out, engine, plots):
-    from .simulate import simulate
+    from .config import ConfigError
+    from .simulate import load, simulate
     from .system import ConfigWarning
 
     with warnings.catch_warnings():  # the CLI prints them once, in _report
         warnings.simplefilter("ignore", ConfigWarning)
-        result = simulate(config, overrides, engine=engine, raise_errors=False)
-    if out is None:
-        out = result.system.output_dir or Path("out") / Path(str(config)).stem
-    out = Path(out)
+        system = load(config, overrides)
+    out = Path(out or system.output_dir or Path("out") / Path(str(config)).stem)
+    try:  # before the run, so that a bad --out costs no simulation
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the output directory {str(out)!r}: {exc.strerror}.",
+                          config, None, None, "give a writable --out directory.") from None
+    result = simulate(system, engine=engine, raise_errors=False)
     result.write(out, plots=plots)
     _report(result, out)
     if result.error is not None:

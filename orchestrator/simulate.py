@@ -197,6 +197,9 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         if any("not finite" in m for m in error.messages):
             message += (" (the loop diverged: a signal overflowed to inf; the interconnection is "
                         "unstable for these parameters, see E(t) in the results)")
+        elif error.function.startswith("loading"):
+            message += (f" (the FMU of [components.{error.instance}] has no usable binary for "
+                        "this platform)")
         else:
             message += f" (check the values in [components.{error.instance}])"
     series = _results.energies(system, plan.record_names, trace.times, trace.data)

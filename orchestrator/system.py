@@ -143,6 +143,9 @@ def _interface_from_fmu(path: Path) -> Interface:
     from fmpy import read_model_description
 
     description = read_model_description(str(path))
+    if description.fmiVersion != "2.0" or description.coSimulation is None:
+        kind = "co-simulation" if description.coSimulation is not None else "model-exchange only"
+        raise ValueError(f"it is an FMI {description.fmiVersion} {kind} FMU")
     depends = {}
     for unknown in description.outputs:
         if unknown.dependencies is not None:

@@ -2,6 +2,7 @@
 
 import json
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,30 @@ def test_bad_parameter_value_names_instance_and_fmu_message(fmus):
     assert "instance 'environment'" in message and "fmi2ExitInitializationMode" in message
     assert "parameter k = -1 is invalid" in message and "[components.environment]" in message
     assert len(info.value.result.times) == 0
+
+
+def test_fmu_without_a_binary_is_a_clear_failure(fmus, tmp_path):
+    """An FMU whose archive lacks binaries/linux64 passes the interface checks (its
+    modelDescription.xml is fine) and fails when loaded: an FMUError naming the instance."""
+    stripped = tmp_path / "NoBinary.fmu"
+    with zipfile.ZipFile(fmus["SpringDamper"]) as source, zipfile.ZipFile(stripped, "w") as target:
+        for name in source.namelist():
+            if not name.startswith("binaries/"):
+                target.writestr(name, source.read(name))
+    with pytest.raises(SimulationError) as info:
+        run([f'components.environment.fmu="{stripped}"'], engine="python", build=False)
+    message = str(info.value)
+    assert "instance 'environment'" in message and "shared library" in message
+    assert "no usable binary" in message and len(info.value.result.times) == 0
+
+
+def test_cli_run_refuses_an_output_directory_it_cannot_create(fmus, tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    result = CliRunner().invoke(main, ["run", str(SECTION5), "--out", str(blocker / "out")])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "cannot create the output directory" in result.output
+    assert "steps of" not in result.output          # refused before anything was simulated
 
 
 DIRECT = Path(__file__).parent.parent / "configs" / "variants" / "section5_direct.toml"
