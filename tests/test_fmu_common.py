@@ -124,3 +124,50 @@ def test_default_inputs_give_finite_outputs(fmus, name):
         rows = V.record(inst, V.input_signals(fmu, 500, 1e-3, seed=9), 1e-3)
         inst.close()
     assert np.all(np.isfinite(rows))
+
+
+def _serialised_state(fmu) -> bytes:
+    inst = fmu.instance("source")
+    V.record(inst, V.input_signals(fmu, 20, 1e-3, seed=1), 1e-3)
+    state = inst.slave.getFMUstate()
+    blob = bytes(inst.slave.serializeFMUstate(state))
+    inst.slave.freeFMUstate(state)
+    inst.close()
+    return blob
+
+
+def _refused(fmu, blob: bytes) -> list[str]:
+    """Deserialise ``blob`` into a fresh instance: it must fail; return the error messages."""
+    from fmpy.fmi1 import FMICallException
+
+    inst = fmu.instance("target")
+    with pytest.raises(FMICallException):
+        inst.slave.deSerializeFMUstate(blob)
+    errors = inst.errors()
+    inst.close()
+    return errors
+
+
+def test_corrupt_serialised_state_is_refused(fmus):
+    """Length fields that point beyond the bytes (or wrap around) and truncated bytes are
+    refused with a message, never read out of bounds or accepted as a state."""
+    huge = (2**64 - 2**40).to_bytes(8, "little")  # p + n wraps to far before the buffer
+    with V.Fmu(fmus["ScatteringLeft"]) as fmu:  # ends with the string mode: (len, "generalized\0")
+        blob = _serialised_state(fmu)
+        tail = b"generalized\x00"
+        assert blob.endswith(tail)
+        corrupt = blob[:-len(tail) - 8] + huge + tail
+        assert any("corrupt" in m for m in _refused(fmu, corrupt))
+        assert any("corrupt" in m for m in _refused(fmu, blob[:-1]))
+    with V.Fmu(fmus["Human"]) as fmu:  # ends with two empty buffers (profile sine): (0), (0)
+        blob = _serialised_state(fmu)
+        assert blob.endswith(bytes(16))
+        corrupt = blob[:-8] + (2**61).to_bytes(8, "little")  # 2**61 doubles: n * 8 wraps to 0
+        assert any("corrupt" in m for m in _refused(fmu, corrupt))
+
+
+def test_state_of_another_fmu_is_refused(fmus):
+    with V.Fmu(fmus["SpringDamper"]) as fmu:
+        blob = _serialised_state(fmu)
+    with V.Fmu(fmus["MassSpringDamper"]) as fmu:
+        assert any("another FMU" in m for m in _refused(fmu, blob))

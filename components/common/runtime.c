@@ -583,12 +583,14 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     return fmi2OK;
 }
 
-/* serialised layout: magic, flat snapshot bytes, then per string (len, bytes), per buffer
- * (len, doubles). Pointers inside the flat part are ignored on reading. */
-static const char MAGIC[8] = "TCSIMST1";
+/* serialised layout: magic, the GUID, the size of the flat snapshot, the flat snapshot bytes,
+ * then per string (len, bytes), per buffer (len, doubles). Pointers inside the flat part are
+ * ignored on reading. The GUID and the size reject the state of another FMU or another layout. */
+static const char MAGIC[8] = "TCSIMST2";
+#define HEADER_SIZE (sizeof MAGIC + sizeof MODEL_GUID + sizeof(size_t))
 
 static size_t serialized_size(const Snapshot *snap) {
-    size_t n = sizeof MAGIC + sizeof *snap;
+    size_t n = HEADER_SIZE + sizeof *snap;
     int k;
     for (k = 0; k < N_S; k++) n += sizeof(size_t) + strlen(snap->s[k]) + 1;
     for (k = 0; k < MODEL_NBUF; k++) n += sizeof(size_t) + snap->buf[k].len * sizeof(double);
@@ -607,6 +609,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byt
     Component *c = comp;
     const Snapshot *snap = state;
     char *p = bytes;
+    size_t flat = sizeof *snap;
     int k;
     if (!c || !snap || !bytes) return fmi2Error;
     if (size < serialized_size(snap)) {
@@ -614,6 +617,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byt
         return fmi2Error;
     }
     memcpy(p, MAGIC, sizeof MAGIC); p += sizeof MAGIC;
+    memcpy(p, MODEL_GUID, sizeof MODEL_GUID); p += sizeof MODEL_GUID;
+    memcpy(p, &flat, sizeof flat); p += sizeof flat;
     memcpy(p, snap, sizeof *snap); p += sizeof *snap;
     for (k = 0; k < N_S; k++) {
         size_t n = strlen(snap->s[k]) + 1;
@@ -629,38 +634,52 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byt
     return fmi2OK;
 }
 
+/* read a length field at *p into *n; 0 when fewer than sizeof *n bytes are left */
+static int read_length(const char **p, const char *end, size_t *n) {
+    if ((size_t)(end - *p) < sizeof *n) return 0;
+    memcpy(n, *p, sizeof *n);
+    *p += sizeof *n;
+    return 1;
+}
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *state) {
     Component *c = comp;
     const char *p = bytes, *end = bytes + size;
     Snapshot *snap;
+    size_t flat;
     int k;
     if (!c || !bytes || !state) return fmi2Error;
-    if (size < sizeof MAGIC + sizeof *snap || memcmp(p, MAGIC, sizeof MAGIC) != 0) {
-        log_error(c, "fmi2DeSerializeFMUstate: the bytes are not a serialised %s state",
-                  MODEL_IDENTIFIER_STRING);
+    if (size < HEADER_SIZE || memcmp(p, MAGIC, sizeof MAGIC) != 0) {
+        log_error(c, "fmi2DeSerializeFMUstate: the bytes are not a serialised telecosim state");
         return fmi2Error;
     }
     p += sizeof MAGIC;
+    memcpy(&flat, p + sizeof MODEL_GUID, sizeof flat);
+    if (memcmp(p, MODEL_GUID, sizeof MODEL_GUID) != 0 || flat != sizeof *snap) {
+        log_error(c, "fmi2DeSerializeFMUstate: the state was serialised by another FMU or build "
+                  "than this %s (GUID %s)", MODEL_IDENTIFIER_STRING, MODEL_GUID);
+        return fmi2Error;
+    }
+    p += sizeof MODEL_GUID + sizeof flat;
+    if ((size_t)(end - p) < sizeof *snap) goto truncated;
     snap = calloc(1, sizeof *snap);
-    if (!snap) return fmi2Error;
+    if (!snap) goto no_memory;
     memcpy(snap, p, sizeof *snap); p += sizeof *snap;
     memset(snap->s, 0, sizeof snap->s);
     memset(snap->buf, 0, sizeof snap->buf);
+    if ((unsigned)snap->state > ST_ERROR) goto corrupt;
     for (k = 0; k < N_S; k++) {
         size_t n;
-        if (p + sizeof n > end) goto corrupt;
-        memcpy(&n, p, sizeof n); p += sizeof n;
-        if (n == 0 || p + n > end || p[n - 1] != 0) goto corrupt;
+        if (!read_length(&p, end, &n) || n == 0 || n > (size_t)(end - p) || p[n - 1] != 0) goto corrupt;
         snap->s[k] = dup_string(p); p += n;
+        if (!snap->s[k]) goto corrupt_no_memory;
     }
     for (k = 0; k < MODEL_NBUF; k++) {
         size_t n;
-        if (p + sizeof n > end) goto corrupt;
-        memcpy(&n, p, sizeof n); p += sizeof n;
-        if (p + n * sizeof(double) > end) goto corrupt;
+        if (!read_length(&p, end, &n) || n > (size_t)(end - p) / sizeof(double)) goto corrupt;
         snap->buf[k].data = n ? malloc(n * sizeof(double)) : NULL;
-        if (n && !snap->buf[k].data) goto corrupt;
+        if (n && !snap->buf[k].data) goto corrupt_no_memory;
         if (n) memcpy(snap->buf[k].data, p, n * sizeof(double));
         snap->buf[k].len = snap->buf[k].cap = n;
         p += n * sizeof(double);
@@ -669,8 +688,14 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], s
     *state = snap;
     return fmi2OK;
 corrupt:
-    log_error(c, "fmi2DeSerializeFMUstate: the serialised state is truncated or corrupt");
     snapshot_free(snap);
+truncated:
+    log_error(c, "fmi2DeSerializeFMUstate: the serialised state is truncated or corrupt");
+    return fmi2Error;
+corrupt_no_memory:
+    snapshot_free(snap);
+no_memory:
+    log_error(c, "fmi2DeSerializeFMUstate: out of memory");
     return fmi2Error;
 }
 
