@@ -205,6 +205,24 @@ def test_heat_map_file_covers_the_grid(tmp_path):
      '[task]\nkind = "python"\n', "logspace needs start, stop > 0"),
     ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k-1"\npath = "a.b"\nvalues = [1]\n'
      '[task]\nkind = "python"\n', "must be a Python identifier"),
+    # misspelt keys are errors, not silently ignored (a lost seed changes every random axis)
+    ('[study]\nbase = "base.toml"\nsed = 3\n[[parameter]]\nname = "k"\npath = "a.b"\n'
+     'values = [1]\n[task]\nkind = "python"\n', r"\[study.sed\] unknown key 'sed'"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\nvalues = [1]\n'
+     'unti = "N"\n[task]\nkind = "python"\n', "parameter 'k': unknown key 'unti'"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\nvalues = [1]\n'
+     '[task]\nkind = "python"\n[[plots]]\nx = "k"\n', r"\[plots\] unknown key 'plots'"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\nvalues = [1]\n'
+     '[task]\nkind = "python"\n[execution]\nworker = 2\n', "unknown key 'worker'"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\nvalues = [1]\n'
+     '[task]\nkind = "python"\n[execution]\nworkers = "two"\n', r"\[execution.workers\] must be a number"),
+    # wrong types are errors, not tracebacks
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\n'
+     'random = {low = "a", high = 2, n = 2}\n[task]\nkind = "python"\n', "random must be"),
+    ('[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\npath = "a.b"\nvalues = [1]\n'
+     'display_scale = "x"\n[task]\nkind = "python"\n', "display_scale must be a number"),
+    ('[study]\nbase = "base.toml"\nbase_set = ["stop"]\n[[parameter]]\nname = "k"\npath = "a.b"\n'
+     'values = [1]\n[task]\nkind = "python"\n', r"\[study.base_set\] override 'stop' has no '='"),
 ])
 def test_study_config_errors_name_the_problem(tmp_path, text, message):
     (tmp_path / "base.toml").write_text(BASE)
@@ -218,6 +236,18 @@ def test_unknown_task_is_a_config_error(tmp_path):
     study = load_study(write_study(tmp_path, n=2, task='kind = "python"\nfunction = "nosuch:fn"'))
     with pytest.raises(ConfigError, match=r"\[task.function\] No module named 'nosuch'"):
         run_study(study, tmp_path / "out", processes=False, progress=False)
+
+
+@pytest.mark.parametrize("plot, message", [
+    ('kind = "pie"\nx = "b"', "kind must be heatmap or line"),
+    ('x = "b"\ny = "k"', "has no 'value'"),
+    ('x = "b"\ny = "kk"\nvalue = "y"', "y = 'kk' is not a parameter"),
+])
+def test_plot_mistakes_are_told_before_computing(tmp_path, plot, message):
+    study = load_study(write_study(tmp_path, n=2, extra=f"[[plot]]\n{plot}\n"))
+    with pytest.raises(ConfigError, match=message):
+        run_study(study, tmp_path / "out", processes=False, progress=False)
+    assert not (tmp_path / "out" / "results.sqlite").exists()   # nothing was computed
 
 
 def test_random_and_choice_axes_zip(tmp_path):
@@ -262,3 +292,9 @@ def test_unreachable_scheduler_leaves_no_store(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
         run_study(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", progress=False)
     assert not (tmp_path / "out" / "results.sqlite").exists()
+
+
+def test_malformed_scheduler_address_is_a_config_error(tmp_path):
+    study = load_study(write_study(tmp_path, n=2))
+    with pytest.raises(ConfigError, match="cannot reach the Dask scheduler at notanaddress"):
+        run_study(study, tmp_path / "out", scheduler="notanaddress", progress=False)

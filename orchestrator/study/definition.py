@@ -34,6 +34,7 @@ import copy
 import hashlib
 import json
 import keyword
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,6 +46,15 @@ from ..config import ConfigError, Document, load_document
 DEFINING_SECTIONS = ("study", "parameter", "sampling", "task")
 
 AXIS_KINDS = ("linspace", "logspace", "values", "random", "choices")
+
+#: The keys each part of a study config may hold (a misspelt key is an error, not ignored).
+SECTIONS = DEFINING_SECTIONS + ("execution", "output", "plot")
+STUDY_KEYS = ("name", "base", "base_set", "seed")
+PARAMETER_KEYS = ("name", "path", "paths", "factor", "unit", "label", "display_scale",
+                  "display_unit", "log") + AXIS_KINDS
+SAMPLING_KEYS = ("combine",)
+EXECUTION_KEYS = ("batch_size", "workers", "threads_per_worker")
+OUTPUT_KEYS = ("dir",)
 
 
 @dataclass
@@ -220,8 +230,12 @@ def load_study(path, overrides=()) -> Study:
         On any mistake in the study file or its base config, naming file, line and key.
     """
     doc = load_document(path, overrides)
-    study_table = _table(doc, "study")
+    _known(doc, "", doc.data, SECTIONS)
+    study_table = _table(doc, "study", STUDY_KEYS)
     name = study_table.get("name", Path(path).stem)
+    if not isinstance(name, str) or not name:
+        raise doc.error(f"must be a non-empty string, got {name!r}.", "study.name",
+                        'write e.g. name = "fig7_fig8".')
     base_key = "study.base"
     base_value = doc.get(base_key)
     if not isinstance(base_value, str) or not base_value:
@@ -232,9 +246,15 @@ def load_study(path, overrides=()) -> Study:
         raise doc.error(f"base config {base_value!r} not found (looked at {base_path}).",
                         base_key, "give a path relative to the study file.")
     base_overrides = study_table.get("base_set", [])
-    if not isinstance(base_overrides, list):
-        raise doc.error("must be a list of DOTTED.PATH=VALUE strings.", "study.base_set")
-    base = load_document(base_path, base_overrides).data
+    if not isinstance(base_overrides, list) or not all(isinstance(o, str) for o in base_overrides):
+        raise doc.error("must be a list of DOTTED.PATH=VALUE strings.", "study.base_set",
+                        'write e.g. base_set = ["simulation.stop=1.0"].')
+    try:
+        base = load_document(base_path, base_overrides).data
+    except ConfigError as exc:
+        if exc.path != "--set":  # an error of the base file itself names that file
+            raise
+        raise doc.error(exc.message, "study.base_set", exc.fix) from None
     seed = doc.number("study.seed", 0, minimum=0, integer=True)
 
     raw = doc.get("parameter")
@@ -247,6 +267,7 @@ def load_study(path, overrides=()) -> Study:
     if len(set(names)) != len(names):
         raise doc.error(f"parameter names must be unique, got {names}.", "parameter")
 
+    _table(doc, "sampling", SAMPLING_KEYS)
     combine = doc.get("sampling.combine", "grid")
     if combine not in ("grid", "zip"):
         raise doc.error(f"must be 'grid' or 'zip', got {combine!r}.", "sampling.combine")
@@ -262,17 +283,34 @@ def load_study(path, overrides=()) -> Study:
     plots = doc.get("plot", [])
     if not isinstance(plots, list):
         raise doc.error("must be an array of tables ([[plot]]).", "plot")
+    if not all(isinstance(p, dict) for p in plots):
+        raise doc.error("must be an array of tables ([[plot]]).", "plot")
+    execution = _table(doc, "execution", EXECUTION_KEYS)
+    for key in execution:
+        doc.number(f"execution.{key}", integer=True, minimum=1)
+    output = _table(doc, "output", OUTPUT_KEYS)
+    if not isinstance(output.get("dir", ""), str):
+        raise doc.error("must be a path string.", "output.dir", 'write dir = "out/studies/NAME".')
     return Study(name=name, path=doc.path, base_path=base_path, base=base, seed=seed,
-                 parameters=parameters, combine=combine, task=task,
-                 execution=_table(doc, "execution"), output=_table(doc, "output"),
-                 plots=plots, document=doc)
+                 parameters=parameters, combine=combine, task=task, execution=execution,
+                 output=output, plots=plots, document=doc)
 
 
-def _table(doc: Document, key: str) -> dict:
+def _table(doc: Document, key: str, allowed=None) -> dict:
     value = doc.get(key, {})
     if not isinstance(value, dict):
         raise doc.error("must be a table.", key, f"write it as [{key}].")
+    if allowed is not None:
+        _known(doc, f"{key}.", value, allowed)
     return value
+
+
+def _known(doc: Document, prefix: str, table: dict, allowed) -> None:
+    """A :class:`ConfigError` for the first key of ``table`` not in ``allowed``."""
+    for key in table:
+        if key not in allowed:
+            raise doc.error(f"unknown key {key!r}.", f"{prefix}{key}",
+                            f"use one of {', '.join(allowed)}.")
 
 
 def _parameter(doc: Document, item, index: int, rng) -> Parameter:
@@ -282,6 +320,10 @@ def _parameter(doc: Document, item, index: int, rng) -> Parameter:
     if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
         raise doc.error(f"parameter {index + 1}: name must be a Python identifier, got {name!r}.",
                         "parameter", 'use e.g. name = "k" (it names a column of the store).')
+    unknown = [key for key in item if key not in PARAMETER_KEYS]
+    if unknown:
+        raise doc.error(f"parameter {name!r}: unknown key {unknown[0]!r}.", "parameter",
+                        f"use one of {', '.join(PARAMETER_KEYS)}.")
     kinds = [k for k in AXIS_KINDS if k in item]
     if len(kinds) != 1:
         raise doc.error(f"parameter {name!r}: give exactly one of {', '.join(AXIS_KINDS)}, "
@@ -296,7 +338,7 @@ def _parameter(doc: Document, item, index: int, rng) -> Parameter:
     log = False
     if kind in ("linspace", "logspace"):
         if (not isinstance(spec, list) or len(spec) != 3
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec)
+                or not all(_is_number(v) for v in spec)
                 or spec[2] != int(spec[2]) or spec[2] < 1):
             raise doc.error(f"parameter {name!r}: {kind} must be [start, stop, n] with n a "
                             f"positive integer, got {spec!r}.", "parameter")
@@ -322,19 +364,26 @@ def _parameter(doc: Document, item, index: int, rng) -> Parameter:
                             f'write [parameter.choices.wave] with "components.scattering_l.mode" = "wave".')
         choices = {str(k): dict(v) for k, v in spec.items()}
         values = list(choices)
-    factor = item.get("factor", 1.0)
-    if isinstance(factor, bool) or not isinstance(factor, (int, float)):
-        raise doc.error(f"parameter {name!r}: factor must be a number.", "parameter")
+    for key in ("factor", "display_scale"):
+        if not _is_number(item.get(key, 1.0)):
+            raise doc.error(f"parameter {name!r}: {key} must be a number.", "parameter")
     return Parameter(name=name, paths=list(paths), values=values, choices=choices,
-                     factor=float(factor), unit=str(item.get("unit", "")),
+                     factor=float(item.get("factor", 1.0)), unit=str(item.get("unit", "")),
                      label=str(item.get("label", name)),
                      display_scale=float(item.get("display_scale", 1.0)),
                      display_unit=str(item.get("display_unit", item.get("unit", ""))),
                      log=bool(item.get("log", log)))
 
 
+def _is_number(value) -> bool:
+    """A finite int or float (not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _random_axis(doc, name, spec, rng):
-    if not isinstance(spec, dict) or not {"low", "high", "n"} <= set(spec):
+    if (not isinstance(spec, dict) or not {"low", "high", "n"} <= set(spec)
+            or not all(_is_number(spec[k]) for k in ("low", "high", "n"))
+            or spec["n"] != int(spec["n"])):
         raise doc.error(f"parameter {name!r}: random must be {{low, high, n[, log]}}.", "parameter",
                         "write random = {low = 1.0, high = 2.0, n = 10} (log = true for "
                         "log-uniform); the draw uses [study] seed.")

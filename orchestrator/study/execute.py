@@ -129,6 +129,10 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
     """
     log = log or (lambda message: None)
     kinds.check(study)
+    if plots:
+        from .plots import check
+
+        check(study)
     out = output_dir(study, out)
     path = out / STORE_NAME
     created = not (resume and path.exists())
@@ -273,7 +277,7 @@ def _connect(study, scheduler, workers, threads_per_worker, processes, log):
     if scheduler:
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:  # ValueError: a malformed address
             raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {exc}", study.path,
                               None, None, "start one with `dask scheduler` (and `dask worker "
                               "ADDRESS`), or leave out --scheduler for a local cluster.") from None

@@ -44,6 +44,33 @@ class HeatMap:
     z: np.ndarray
 
 
+#: What each plot kind needs besides ``x`` (a parameter name).
+REQUIRED = {"heatmap": ("y", "value"), "line": ("y",)}
+
+
+def check(study) -> None:
+    """Validate every ``[[plot]]`` that can be checked without results (kind, required keys,
+    parameter names), so that a mistake is told before the study computes.
+
+    Raises
+    ------
+    ConfigError
+        Naming the study file and the plot.
+    """
+    for index, spec in enumerate(study.plots):
+        kind = spec.get("kind", "heatmap")
+        if kind not in REQUIRED:
+            raise study.document.error(f"plot {index + 1}: kind must be heatmap or line, got "
+                                       f"{kind!r}.", "plot")
+        missing = [key for key in ("x",) + REQUIRED[kind] if key not in spec]
+        if missing:
+            raise study.document.error(f"plot {index + 1} ({kind}) has no {missing[0]!r}.", "plot",
+                                       "see docs/studies.md for the keys of a plot.")
+        _parameter(study, spec, "x")
+        if kind == "heatmap":
+            _parameter(study, spec, "y")
+
+
 def make_plots(study, frame, out) -> list:
     """Draw every ``[[plot]]`` of ``study`` from the store's ``frame`` into ``out``.
 
@@ -60,13 +87,10 @@ def make_plots(study, frame, out) -> list:
     import matplotlib
 
     matplotlib.use("Agg")
+    check(study)
     written = []
     for index, spec in enumerate(study.plots):
-        kind = spec.get("kind", "heatmap")
-        draw = {"heatmap": _draw_heatmap, "line": _draw_line}.get(kind)
-        if draw is None:
-            raise study.document.error(f"plot {index + 1}: kind must be heatmap or line, got "
-                                       f"{kind!r}.", "plot")
+        draw = {"heatmap": _draw_heatmap, "line": _draw_line}[spec.get("kind", "heatmap")]
         path = Path(out) / spec.get("file", f"plot{index + 1}.png")
         draw(study, frame, spec, path)
         written.append(path)
