@@ -36,7 +36,8 @@ def export_ssp_command(config, target, overrides, inline):
 @click.argument("package", type=click.Path(dir_okay=False))
 @click.option("-o", "--out", "target", type=click.Path(dir_okay=False),
               help="The config to write (default: the package's name with .toml, here).")
-@click.option("--step", type=float, help="Communication step in s (default: from the package).")
+@click.option("--step", type=click.FloatRange(min=0.0, min_open=True),
+              help="Communication step in s (default: from the package).")
 @user_errors
 def import_ssp_command(package, target, step):
     """Import an SSD (an .ssp PACKAGE or a .ssd file) with FMI 2.0 co-simulation FMUs as a config."""

@@ -213,4 +213,8 @@ def test_cli_round_trip_and_errors(fmus, tmp_path):
     result = runner.invoke(main, ["import-ssp", str(tmp_path / "missing.ssp")])
     assert result.exit_code == 2 and "file not found" in result.output
     assert "Traceback" not in result.output
+    before = config.read_text()
+    result = runner.invoke(main, ["import-ssp", str(package), "-o", str(config), "--step", "-0.001"])
+    assert result.exit_code == 2 and "--step" in result.output
+    assert config.read_text() == before          # the good config is not replaced by a bad one
     shutil.rmtree(tmp_path / "s5_fmus", ignore_errors=True)
