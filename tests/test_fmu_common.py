@@ -171,3 +171,40 @@ def test_state_of_another_fmu_is_refused(fmus):
         blob = _serialised_state(fmu)
     with V.Fmu(fmus["MassSpringDamper"]) as fmu:
         assert any("another FMU" in m for m in _refused(fmu, blob))
+
+
+def test_outputs_after_terminate_are_the_final_ones(fmus):
+    """fmi2GetReal after fmi2Terminate gives the outputs at the final time, as a get before
+    it does (outputs are computed lazily: not those of the point before the last step)."""
+    values = []
+    with V.Fmu(fmus["HSI"]) as fmu:
+        for read_before in (True, False):
+            inst = fmu.instance(f"read_before_{read_before}")
+            inst.set(f_h=1.0)
+            for _ in range(10):
+                inst.get("x_m")
+                inst.step(1e-3)
+            if read_before:
+                before = inst.get("x_m", "xdot_m")
+            inst.slave.terminate()
+            values.append(inst.get("x_m", "xdot_m"))
+            inst.free()
+    assert values[0] == before
+    assert values[1] == before
+
+
+def test_inputs_after_terminate_are_refused_with_a_message(fmus):
+    from fmpy.fmi1 import FMICallException
+
+    with V.Fmu(fmus["HSI"]) as fmu:
+        inst = fmu.instance()
+        inst.step(1e-3)
+        inst.slave.terminate()
+        with pytest.raises(FMICallException):
+            inst.set(f_h=1.0)
+        with pytest.raises(FMICallException):
+            inst.derivative(f_h=1.0)
+        errors = inst.errors()
+        inst.free()
+    assert any("f_h" in e and "fmi2Terminate" in e for e in errors)
+    assert any("fmi2SetRealInputDerivatives" in e for e in errors)

@@ -190,7 +190,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
                                const fmi2String categories[]) {
     Component *c = comp;
     size_t k;
-    if (!c) return fmi2Error;
+    if (!c || (n && !categories)) return fmi2Error;
     c->logging_on = loggingOn;
     if (n == 0) {
         c->categories = loggingOn ? LOG_ALL : LOG_ERROR;
@@ -301,6 +301,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
 fmi2Status fmi2Terminate(fmi2Component comp) {
     Component *c = comp;
     if (!c) return fmi2Error;
+    /* the final values stay readable: outputs are computed lazily, so compute them now */
+    if (!ensure_outputs(c)) return fmi2Error;
     c->state = ST_TERMINATED;
     return fmi2OK;
 }
@@ -325,7 +327,11 @@ static int check_vr(Component *c, const char *fname, fmi2ValueReference vr, int 
 }
 
 static int settable(Component *c, const char *fname, const char *name, int causality) {
-    if (causality == CAUS_INPUT) return c->state != ST_TERMINATED;
+    if (causality == CAUS_INPUT) {
+        if (c->state != ST_TERMINATED) return 1;
+        log_error(c, "%s: input %s cannot be set after fmi2Terminate", fname, name);
+        return 0;
+    }
     if (causality == CAUS_PARAMETER) {
         if (c->state == ST_INSTANTIATED || c->state == ST_INIT) return 1;
         log_error(c, "%s: parameter %s can only be set before initialization ends", fname, name);
@@ -715,6 +721,11 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
     Component *c = comp;
     size_t k;
     CHECK_COMPONENT(c, "fmi2SetRealInputDerivatives");
+    if (nvr && (!vr || !order || !value)) return fmi2Error;
+    if (c->state == ST_TERMINATED) {
+        log_error(c, "fmi2SetRealInputDerivatives: not allowed after fmi2Terminate");
+        return fmi2Error;
+    }
     for (k = 0; k < nvr; k++) {
         if (!check_vr(c, "fmi2SetRealInputDerivatives", vr[k], N_R)) return fmi2Error;
         if (CAUS_R[vr[k]] != CAUS_INPUT) {
@@ -731,7 +742,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
         } else if (order[k] < 1) {
             log_error(c, "fmi2SetRealInputDerivatives: order %d of %s is invalid", order[k], NAME_R[vr[k]]);
             return fmi2Error;
-        } /* higher orders are accepted and not used (maxInputDerivativeOrder is 1 in use) */
+        } /* higher orders are accepted and ignored: the models use first derivatives only */
     }
     c->outputs_dirty = 1;
     return fmi2OK;
