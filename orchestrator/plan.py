@@ -108,6 +108,7 @@ The reference implementation is :mod:`orchestrator.master`.
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from ctypes import byref
@@ -217,10 +218,14 @@ class Plan:
                                           tempfile.mkdtemp(prefix=f"telecosim-{inst.name}-")))
             inst.messages.clear()
             function = "loading the FMU's shared library"
+            cwd = os.getcwd()
             try:
-                inst.slave = FMU2Slave(guid=description.guid, unzipDirectory=str(inst.unzip_dir),
-                                       modelIdentifier=description.coSimulation.modelIdentifier,
-                                       instanceName=inst.name)
+                try:
+                    inst.slave = FMU2Slave(guid=description.guid, unzipDirectory=str(inst.unzip_dir),
+                                           modelIdentifier=description.coSimulation.modelIdentifier,
+                                           instanceName=inst.name)
+                finally:  # fmpy leaves the library folder as working directory when loading fails
+                    os.chdir(cwd)
                 inst._callbacks = _callbacks(inst.messages)
                 function = "fmi2Instantiate"
                 inst.slave.instantiate(callbacks=inst._callbacks)

@@ -1,6 +1,7 @@
 """The Python reference master: determinism, failures, results files, engines agreeing."""
 
 import json
+import os
 import warnings
 import zipfile
 from pathlib import Path
@@ -57,19 +58,25 @@ def test_bad_parameter_value_names_instance_and_fmu_message(fmus):
     assert len(info.value.result.times) == 0
 
 
-def test_fmu_without_a_binary_is_a_clear_failure(fmus, tmp_path):
-    """An FMU whose archive lacks binaries/linux64 passes the interface checks (its
-    modelDescription.xml is fine) and fails when loaded: an FMUError naming the instance."""
-    stripped = tmp_path / "NoBinary.fmu"
-    with zipfile.ZipFile(fmus["SpringDamper"]) as source, zipfile.ZipFile(stripped, "w") as target:
+@pytest.mark.parametrize("binary", [None, b"not a shared library"])
+def test_fmu_without_a_usable_binary_is_a_clear_failure(fmus, tmp_path, binary):
+    """An FMU whose binaries/linux64 library is missing or corrupt passes the interface checks
+    (its modelDescription.xml is fine) and fails when loaded: an FMUError naming the instance,
+    and the working directory is left as it was (fmpy changes it while loading)."""
+    broken = tmp_path / "Broken.fmu"
+    with zipfile.ZipFile(fmus["SpringDamper"]) as source, zipfile.ZipFile(broken, "w") as target:
         for name in source.namelist():
             if not name.startswith("binaries/"):
                 target.writestr(name, source.read(name))
+            elif binary is not None:
+                target.writestr(name, binary)
+    cwd = os.getcwd()
     with pytest.raises(SimulationError) as info:
-        run([f'components.environment.fmu="{stripped}"'], engine="python", build=False)
+        run([f'components.environment.fmu="{broken}"'], engine="python", build=False)
     message = str(info.value)
     assert "instance 'environment'" in message and "shared library" in message
     assert "no usable binary" in message and len(info.value.result.times) == 0
+    assert os.getcwd() == cwd
 
 
 def test_cli_run_refuses_an_output_directory_it_cannot_create(fmus, tmp_path):
