@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..cli import user_errors
-from ..config import ConfigError, load_document, parse_value
+from ..config import ConfigError, apply_overrides, load_document
 from .structure import BOUNDS, CLASSES
 
 
@@ -191,13 +191,7 @@ def apply_design(config: Path, overrides, B, theta: float, target: Path) -> Path
     import tomlkit
 
     doc = tomlkit.parse(config.read_text(encoding="utf-8"))
-    for item in overrides:
-        key, text = item.split("=", 1)
-        node = doc
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, tomlkit.table())
-        node[parts[-1]] = parse_value(text.strip())
+    apply_overrides(doc, overrides)
     values = {"mode": "generalized", "b11": float(B[0][0]), "b12": float(B[0][1]), "b21": float(B[1][0]),
               "b22": float(B[1][1]), "theta": float(theta)}
     for name in ("scattering_l", "scattering_r"):
