@@ -9,6 +9,7 @@ does not rebuild.
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import subprocess
 import tempfile
@@ -99,24 +100,39 @@ def build_component(name: str, force: bool = False) -> BuildResult:
         binary = tmp / "binaries" / "linux64" / f"{name}.so"
         binary.parent.mkdir(parents=True)
         command = ["gcc", *CFLAGS, f"-I{src}", "-o", str(binary), *[str(src / f) for f in c_files], "-lm"]
-        result = subprocess.run(command, capture_output=True, text=True)
+        result = run_compiler(command)
         if result.returncode != 0:
             raise BuildError(f"gcc failed for component {name}:\n{result.stderr}")
         (tmp / "modelDescription.xml").write_text(model_description(spec))
         FMUS_DIR.mkdir(exist_ok=True)
         target = fmu_path(name)
-        partial = target.with_suffix(".fmu.part")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
-            archive.write(tmp / "modelDescription.xml", "modelDescription.xml")
-            archive.write(binary, f"binaries/linux64/{name}.so")
-            for path in sorted(src.iterdir()):
-                archive.write(path, f"sources/{path.name}")
-            resources = folder / "resources"
-            for path in sorted(resources.rglob("*")) if resources.is_dir() else []:
-                if path.is_file():
-                    archive.write(path, f"resources/{path.relative_to(resources)}")
-        partial.replace(target)
+        fd, partial = tempfile.mkstemp(prefix=f"{name}-", suffix=".fmu.part", dir=FMUS_DIR)
+        os.close(fd)  # a name of its own: two processes building at once both end complete
+        try:
+            os.chmod(partial, 0o644)  # mkstemp makes it private
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+                archive.write(tmp / "modelDescription.xml", "modelDescription.xml")
+                archive.write(binary, f"binaries/linux64/{name}.so")
+                for path in sorted(src.iterdir()):
+                    archive.write(path, f"sources/{path.name}")
+                resources = folder / "resources"
+                for path in sorted(resources.rglob("*")) if resources.is_dir() else []:
+                    if path.is_file():
+                        archive.write(path, f"resources/{path.relative_to(resources)}")
+            os.replace(partial, target)
+        finally:
+            if os.path.exists(partial):
+                os.unlink(partial)
     return BuildResult(name, fmu_path(name), True)
+
+
+def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
+    """Run gcc (``command``); a missing compiler is a :class:`BuildError`."""
+    try:
+        return subprocess.run(command, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError(f"{command[0]} was not found: install a C compiler (gcc) to build "
+                         "the FMUs and the compiled master") from None
 
 
 def build_all(names: list[str] | None = None, force: bool = False) -> list[BuildResult]:

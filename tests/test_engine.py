@@ -149,3 +149,17 @@ def test_the_library_is_rebuilt_when_the_source_changes(tmp_path, monkeypatch):
     second, built = library.build_engine()
     assert built and second != first and second.is_file()
     assert not first.exists()  # the stale library is removed
+
+
+def test_a_missing_compiler_is_a_build_error(tmp_path, monkeypatch):
+    """No gcc on the PATH: a BuildError that says so (not a FileNotFoundError traceback),
+    which available() turns into a warning."""
+    from orchestrator.build import BuildError
+
+    monkeypatch.setattr(library, "CACHE_DIR", tmp_path / "cache")
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(BuildError, match="gcc was not found"):
+        library.build_engine()
+    with pytest.warns(RuntimeWarning, match="gcc was not found"):
+        assert not engine.available()
+    assert list((tmp_path / "cache").iterdir()) == []  # no partial library left

@@ -11,11 +11,10 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import subprocess
 import tempfile
 from pathlib import Path
 
-from ..build import FMI_HEADERS, BuildError
+from ..build import FMI_HEADERS, BuildError, run_compiler
 from ..spec import ROOT
 
 SOURCE = Path(__file__).with_name("engine.c")
@@ -58,7 +57,7 @@ def build_engine(force: bool = False) -> tuple[Path, bool]:
     os.close(fd)
     command = ["gcc", *CFLAGS, f"-I{FMI_HEADERS}", "-o", partial, str(SOURCE), "-lm"]
     try:
-        result = subprocess.run(command, capture_output=True, text=True)
+        result = run_compiler(command)
         if result.returncode != 0:
             raise BuildError(f"gcc failed for the compiled master {SOURCE}:\n{result.stderr}")
         os.replace(partial, target)
