@@ -78,21 +78,16 @@ def run(config, out, overrides, engine, no_plots):
 def _optimised_overrides(doc) -> tuple[list, str]:
     """``--set`` overrides applying the transparency-optimal M of the config's analysis case
     (``[environment_family]``, ``[grid]``, ``[optimize]``), and a label describing it."""
-    try:
-        from .analysis.from_config import load_case
-        from .optimize import certified_optimum
-    except ImportError:
-        return [], "standard wave variables (orchestrator.optimize is not available)"
+    from .analysis.from_config import load_case
+    from .optimize import certified_optimum, design_values
+
     case = load_case(doc)
     opt = case.optimize
     optimum = certified_optimum(case.env, case.T, opt["class"], opt["bounds"], opt["b_max"], case.grid)
-    B, theta = optimum.B, float(optimum.theta)
-    overrides = []
-    for side in ("scattering_l", "scattering_r"):
-        overrides.append(f'components.{side}.mode="generalized"')
-        for (i, j), name in zip(((0, 0), (0, 1), (1, 0), (1, 1)), ("b11", "b12", "b21", "b22")):
-            overrides.append(f"components.{side}.{name}={float(B[i, j])!r}")
-        overrides.append(f"components.{side}.theta={theta!r}")
+    B = optimum.B
+    overrides = [f"components.{side}.{name}={value!r}"  # repr: a TOML float or literal string
+                 for side in ("scattering_l", "scattering_r")
+                 for name, value in design_values(B, optimum.theta).items()]
     label = (f"optimised {optimum.cls} B = [[{B[0, 0]:.4g}, {B[0, 1]:.4g}], [{B[1, 0]:.4g}, "
              f"{B[1, 1]:.4g}]], theta = {optimum.theta_deg:.2f} deg (J = {optimum.J:.4g})")
     return overrides, label
@@ -106,8 +101,8 @@ def _optimised_overrides(doc) -> tuple[list, str]:
 def demo(out, engine):
     """The eye-surgery loop (Section 6: 1 kHz, 10 ms each way) with a transparency-optimised M.
 
-    Runs configs/eye_surgery.toml with the M found by orchestrator.optimize (standard wave
-    variables when the optimizer is not available), writes the results to OUT and prints how
+    Runs configs/eye_surgery.toml with the M found by orchestrator.optimize, writes the
+    results to OUT and prints how
     close the displayed impedance is to the tissue's: Z_h estimated from the co-simulation's
     f_m and xdot_m at the human's multisine frequencies, and eq. (7) for the applied M.
     """

@@ -41,7 +41,7 @@ from ..analysis.scattering import batch_matrices, check_supply, scattering_matri
 from . import reference, structure, swarm as pso
 from .structure import BOUNDS, CLASSES, check_class
 
-__all__ = ["Optimum", "certified_optimum", "swarm_optimum", "CLASSES", "BOUNDS"]
+__all__ = ["Optimum", "certified_optimum", "swarm_optimum", "design_values", "CLASSES", "BOUNDS"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,13 @@ class Optimum:
                 "T": float(self.T), "grid": self.grid.to_dict(), "evaluations": int(self.evaluations),
                 "boundary": bool(self.boundary), "method": self.method,
                 "delta_e": float(self.supply[0]), "eps_e": float(self.supply[1])}
+
+
+def design_values(B, theta: float) -> dict:
+    """The parameters that apply ``B`` and ``theta`` (rad) to a ScatteringLeft or
+    ScatteringRight block: ``mode = "generalized"``, ``b11`` .. ``b22``, ``theta``."""
+    return {"mode": "generalized", "b11": float(B[0][0]), "b12": float(B[0][1]),
+            "b21": float(B[1][0]), "b22": float(B[1][1]), "theta": float(theta)}
 
 
 def _setup(env, T, cls, bounds, b_max, grid, supply):

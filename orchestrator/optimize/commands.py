@@ -192,8 +192,9 @@ def apply_design(config: Path, overrides, B, theta: float, target: Path) -> Path
 
     doc = tomlkit.parse(config.read_text(encoding="utf-8"))
     apply_overrides(doc, overrides)
-    values = {"mode": "generalized", "b11": float(B[0][0]), "b12": float(B[0][1]), "b21": float(B[1][0]),
-              "b22": float(B[1][1]), "theta": float(theta)}
+    from . import design_values
+
+    values = design_values(B, theta)
     for name in ("scattering_l", "scattering_r"):
         table = doc.get("components", {}).get(name)
         if table is None:
