@@ -110,8 +110,8 @@ def _parse_spec(path: Path, mtime_ns: int) -> Spec:
     counters = dict.fromkeys(TYPES, 0)
     for entry in raw.get("variable", []):
         vtype = entry.get("type", "Real")
-        causality = entry["causality"]
-        if vtype not in TYPES or causality not in CAUSALITIES:
+        causality = entry.get("causality")
+        if "name" not in entry or vtype not in TYPES or causality not in CAUSALITIES:
             raise SpecError(f"{path}: variable {entry.get('name')}: bad type or causality")
         default_variability = {"parameter": "fixed", "calculatedParameter": "fixed"}.get(
             causality, "continuous" if vtype == "Real" else "discrete")
@@ -188,9 +188,7 @@ def model_description(spec: Spec) -> str:
         if variable.description:
             attrs += f" description={quoteattr(variable.description)}"
         has_start = variable.causality in ("parameter", "input")
-        if variable.causality in ("parameter", "input"):
-            pass
-        elif variable.causality in ("output", "local", "calculatedParameter"):
+        if not has_start:  # output, local, calculatedParameter
             attrs += ' initial="calculated"'
         type_attrs = f' unit="{escape(variable.unit)}"' if (variable.unit and variable.type == "Real") else ""
         if has_start:
@@ -232,10 +230,10 @@ def c_header(spec: Spec) -> str:
     for v in spec.variables:
         prefix = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}[v.type]
         out.append(f"#define VR_{v.name} {v.vr}  /* {prefix}: {v.causality} {v.unit or ''} */")
-    for t, prefix, ctype in (("Real", "R", "double"), ("Integer", "I", "int"), ("Boolean", "B", "int")):
+    for t, prefix in (("Real", "R"), ("Integer", "I"), ("Boolean", "B")):
         values = [_c_literal(v) for v in spec.variables if v.type == t] or ["0"]
         out.append(f"#define START_{prefix} {{{', '.join(values)}}}")
-    strings = [f'"{v.start}"' for v in spec.variables if v.type == "String"] or ['""']
+    strings = [_c_string(v.start) for v in spec.variables if v.type == "String"] or ['""']
     out.append(f"#define START_S {{{', '.join(strings)}}}")
     for t, prefix in zip(TYPES, ("R", "I", "B", "S")):
         names = [f'"{v.name}"' for v in spec.variables if v.type == t] or ['""']
@@ -244,6 +242,12 @@ def c_header(spec: Spec) -> str:
         out.append(f"#define CAUSALITY_{prefix} {{{', '.join(kinds)}}}")
     out.append("#endif")
     return "\n".join(out) + "\n"
+
+
+def _c_string(text: str) -> str:
+    """``text`` as a C string literal."""
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+    return f'"{escaped}"'
 
 
 def _c_literal(variable: Variable) -> str:

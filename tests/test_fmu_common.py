@@ -208,3 +208,24 @@ def test_inputs_after_terminate_are_refused_with_a_message(fmus):
         inst.free()
     assert any("f_h" in e and "fmi2Terminate" in e for e in errors)
     assert any("fmi2SetRealInputDerivatives" in e for e in errors)
+
+
+def test_string_start_values_are_escaped_in_the_c_header(tmp_path):
+    """A String start value with quotes, a backslash and a newline reaches the C code intact."""
+    import subprocess
+
+    from orchestrator.spec import c_header
+
+    text = 'say "hi" \\ there\nnext line'
+    spec_file = tmp_path / "Quoted" / "spec.toml"
+    spec_file.parent.mkdir()
+    spec_file.write_text('[model]\nname = "Quoted"\n[[variable]]\nname = "label"\n'
+                         f"causality = 'parameter'\ntype = 'String'\nstart = '''{text}'''\n")
+    (tmp_path / "vr.h").write_text(c_header(load_spec(spec_file)))
+    (tmp_path / "main.c").write_text('#include <stdio.h>\n#include "vr.h"\n'
+                                     'static const char *S[] = START_S;\n'
+                                     'int main(void) { fputs(S[0], stdout); return 0; }\n')
+    subprocess.run(["gcc", "-Wall", "-Werror", "-o", str(tmp_path / "main"), str(tmp_path / "main.c")],
+                   check=True, capture_output=True)
+    out = subprocess.run([str(tmp_path / "main")], check=True, capture_output=True, text=True).stdout
+    assert out == text
