@@ -30,6 +30,11 @@ from .plan import Get, Instance, Plan, Set, SolveLoop
 from .spec import FMUS_DIR, component_names, load_spec
 
 SIMULATION_KEYS = {"start", "stop", "step", "method", "loop_tolerance", "loop_max_iterations"}
+#: The top-level keys of a system config (the last three are read by the analysis) and the
+#: keys of its small tables: a misspelt key is an error, not silently ignored.
+TOP_LEVEL_KEYS = ("simulation", "components", "connections", "record", "output", "grid",
+                  "optimize", "environment_family")
+TABLE_KEYS = {"record": ("signals",), "output": ("dir",)}
 METHODS = ("gauss-seidel", "jacobi")
 CONNECTION_RE = re.compile(r"^\s*([A-Za-z_]\w*)\.(\w+)\s*->\s*([A-Za-z_]\w*)\.(\w+)\s*$")
 # the M of a scattering pair: the parameters both blocks must share, per mode
@@ -412,8 +417,23 @@ def load_system(path, overrides=()) -> System:
     return system_from_document(load_document(path, overrides))
 
 
+def _known_keys(doc: Document) -> None:
+    for key in doc.data:
+        if key not in TOP_LEVEL_KEYS:
+            raise doc.error(f"unknown key {key!r}.", key, f"use one of {', '.join(TOP_LEVEL_KEYS)}.")
+    for table, allowed in TABLE_KEYS.items():
+        body = doc.get(table, {})
+        if not isinstance(body, dict):
+            raise doc.error("must be a table.", table, f"write [{table}] with {', '.join(allowed)}.")
+        for key in body:
+            if key not in allowed:
+                raise doc.error(f"unknown key {key!r}.", f"{table}.{key}",
+                                f"use {', '.join(allowed)}.")
+
+
 def system_from_document(doc: Document) -> System:
     """Validate a loaded :class:`~orchestrator.config.Document` into a :class:`System`."""
+    _known_keys(doc)
     start, stop, step, n_steps, method, tolerance, max_iterations = _simulation(doc)
     components = _components(doc)
     connections = _connections(doc, components)

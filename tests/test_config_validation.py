@@ -160,6 +160,29 @@ def test_unknown_simulation_key(tmp_path):
     assert err.key == "simulation.stpo" and "step" in err.fix
 
 
+@pytest.mark.parametrize("text, key", [
+    ("[simulaton]\nstop = 1.0\n", "simulaton"),
+    ("[record]\nsignal = [\"hsi.xdot_m\"]\n", "record.signal"),
+    ("[output]\ndri = \"out/x\"\n", "output.dri"),
+])
+def test_misspelt_keys_are_errors_not_ignored(tmp_path, text, key):
+    err = error_of(tmp_path, BASE + "\n" + text)
+    assert err.key == key and "unknown key" in err.message
+    assert err.line == line_of(BASE + "\n" + text, key.split(".")[-1])
+
+
+def test_misspelt_analysis_keys_are_errors(tmp_path):
+    from orchestrator.analysis.from_config import load_case
+
+    for text, key in (("[grid]\nnn = 10\n", "grid.nn"),
+                      ("[environment_family]\nparameter = \"k\"\nsprd = 0.1\n",
+                       "environment_family.sprd")):
+        doc = load_document(write(tmp_path, BASE + "\n" + text))
+        with pytest.raises(ConfigError, match="unknown key") as info:
+            load_case(doc)
+        assert info.value.key == key
+
+
 def test_scattering_pair_must_share_M(tmp_path):
     text = BASE.replace("b11 = 76.51", "b11 = 75.0", 2).replace("b11 = 75.0", "b11 = 76.51", 1)
     err = error_of(tmp_path, text)

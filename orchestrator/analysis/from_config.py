@@ -81,8 +81,19 @@ def _choice(doc: Document, key: str, choices, default):
     return value
 
 
+def _known(doc: Document, table: str, allowed) -> None:
+    """A table of settings holds only ``allowed`` keys (a misspelt one is an error)."""
+    body = doc.get(table, {})
+    if not isinstance(body, dict):
+        raise doc.error("must be a table.", table, f"write [{table}] with {', '.join(allowed)}.")
+    for key in body:
+        if key not in allowed:
+            raise doc.error(f"unknown key {key!r}.", f"{table}.{key}", f"use {', '.join(allowed)}.")
+
+
 def load_grid(doc: Document) -> Grid:
     """The ``[grid]`` section (defaults: linear, -100..100 rad/s, 1000 points)."""
+    _known(doc, "grid", ("kind", "w_min", "w_max", "n"))
     kind = _choice(doc, "grid.kind", KINDS, "linear")
     w_min = doc.number("grid.w_min", -100.0 if kind == "linear" else 0.1)
     w_max = doc.number("grid.w_max", 100.0)
@@ -103,6 +114,7 @@ def load_environment(doc: Document) -> Environment:
     params = _params(doc, "environment", fmu)
     family = None
     if doc.get("environment_family") is not None:
+        _known(doc, "environment_family", ("parameter", "spread", "n"))
         family = {"parameter": doc.get("environment_family.parameter"),
                   "spread": doc.number("environment_family.spread", 0.05, minimum=0.0),
                   "n": doc.number("environment_family.n", 5, integer=True, minimum=1)}
