@@ -93,9 +93,10 @@ int model_setup(Component *c) {
     }
     if (!ok) return 1;
     lti_init(&m->track, 0, 1);
-    if (m->pd && !m->zoh) { /* x_s' = xdot_s, m_s xdot_s' = ..., x_cmd' = xdot_cmd */
+    if (m->pd) { /* x_s' = xdot_s, m_s xdot_s' = ..., x_cmd' = xdot_cmd */
         LtiEnv *e = &m->track;
         double ms = R(m_s);
+        int i, j;
         lti_init(e, 3, 2);
         e->A[0][1] = 1.0;
         e->A[1][0] = -R(Kp) / ms;
@@ -104,17 +105,14 @@ int model_setup(Component *c) {
         e->B[1][0] = R(Kd) / ms;
         e->B[1][1] = -1.0 / ms;
         e->B[2][0] = 1.0;
-    } else if (m->pd) { /* rows: x_s, xdot_s, x_cmd, xdot_cmd, f_env, d xdot_cmd/dt, d f_env/dt */
-        double ms = R(m_s);
-        m->A[0][1] = 1.0;
-        m->A[1][0] = -R(Kp) / ms;
-        m->A[1][1] = -(R(Kd) + R(b_s)) / ms;
-        m->A[1][2] = R(Kp) / ms;
-        m->A[1][3] = R(Kd) / ms;
-        m->A[1][4] = -1.0 / ms;
-        m->A[2][3] = 1.0;
-        m->A[3][5] = 1.0;
-        m->A[4][6] = 1.0;
+        if (m->zoh) { /* generator [[A, B, 0], [0, 0, I], [0, 0, 0]] of the state x_s, xdot_s,
+                       * x_cmd, xdot_cmd, f_env, d xdot_cmd/dt, d f_env/dt */
+            for (i = 0; i < TELEOP_N; i++) {
+                for (j = 0; j < TELEOP_N; j++) m->A[i][j] = e->A[i][j];
+                for (j = 0; j < 2; j++) m->A[i][TELEOP_N + j] = e->B[i][j];
+            }
+            m->A[3][5] = m->A[4][6] = 1.0;
+        }
     }
     return 0;
 }

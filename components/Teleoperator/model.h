@@ -6,8 +6,9 @@
 typedef struct {
     int pd;                               /* 0: ideal, 1: pd */
     int zoh;                              /* pd: 1 exact with held inputs, 0 trapezoid */
-    LtiEnv track;                         /* ideal: trapezoidal x_s of xdot_cmd;
-                                             pd trapezoid: state (x_s, xdot_s, x_cmd) */
+    LtiEnv track;                         /* ideal: trapezoidal x_s of xdot_cmd; pd: the
+                                             system (x_s, xdot_s, x_cmd), stepped by it
+                                             with scheme trapezoid */
     double z[TELEOP_N];                   /* pd state at the current communication point */
     double A[TELEOP_AUG][TELEOP_AUG];     /* augmented generator (first-order-hold inputs) */
     double h_cached;
