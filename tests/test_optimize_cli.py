@@ -5,6 +5,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from orchestrator.cli import main
@@ -23,7 +24,7 @@ def test_analyze_section5(tmp_path):
     assert result.exit_code == 0, result.output
     data = json.loads((tmp_path / "analysis.json").read_text())
     assert {"delta_e", "eps_e", "P_B", "theta_deg", "M", "J", "poles_in_band", "stable"} <= set(data)
-    assert data["delta_e"] == 20.0 or abs(data["delta_e"] - 20.0) < 1e-12
+    assert data["delta_e"] == pytest.approx(20.0, rel=0, abs=1e-12)   # Re Z_e = b exactly, sweep rounding
     assert round(data["theta_deg"], 2) == -80.36 and data["theta_satisfies_eq4"]
     assert data["poles_in_band"] == [0.0]                       # the spring's pole at w = 0
     assert data["stability"]["verdict"] == "marginal"            # eps_e + delta_l = 0 + 0
@@ -50,8 +51,21 @@ def test_optimize_section5_and_apply(tmp_path):
 
 
 def test_eye_family_runs(tmp_path):
+    """The eye case of eq. (14): J sums the single-environment cost over the five masses."""
+    from orchestrator.analysis.cost import Grid, cost
+    from orchestrator.analysis.environment import make_environment
+
     result = run("analyze", EYE, "--out", str(tmp_path), "--set", "grid.n=400")
     assert result.exit_code == 0, result.output
+    data = json.loads((tmp_path / "analysis.json").read_text())
+    tissue = tomllib.loads(Path(EYE).read_text())["components"]["environment"]
+    params = {k: v for k, v in tissue.items() if k != "fmu"}
+    # Re Z_e falls to the tissue damping d as w -> inf; the mass term s m makes Z_e improper
+    assert data["delta_e"] == pytest.approx(params["d"], rel=1e-12) and data["eps_e"] == 0.0
+    grid = Grid("log", 1.0, 1000.0, 400)
+    members = [float(cost(np.array(data["M"]), make_environment("EyeTissue", {**params, "m": params["m"] * f}),
+                          grid, data["T"])) for f in np.linspace(0.95, 1.05, 5)]
+    assert data["J"] == pytest.approx(sum(members), rel=1e-12)   # same sums, another order at most
 
 
 def test_bad_input_is_a_clear_error(tmp_path):
