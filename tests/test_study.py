@@ -298,3 +298,22 @@ def test_malformed_scheduler_address_is_a_config_error(tmp_path):
     study = load_study(write_study(tmp_path, n=2))
     with pytest.raises(ConfigError, match="cannot reach the Dask scheduler at notanaddress"):
         run_study(study, tmp_path / "out", scheduler="notanaddress", progress=False)
+
+
+def test_interrupted_study_tells_the_full_resume_command(tmp_path, monkeypatch):
+    """The hint repeats --out and every --set: without them --resume would meet another digest."""
+    from click.testing import CliRunner
+
+    from orchestrator.cli import main
+    from orchestrator.study import execute
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(execute, "run_study", interrupted)
+    path = write_study(tmp_path, n=2)
+    result = CliRunner().invoke(main, ["study", str(path), "--out", str(tmp_path / "o"),
+                                       "--set", "study.seed=9", "--set", 'task.note="a b"'])
+    assert result.exit_code == 130
+    assert (f"telecosim study {path} --resume --out {tmp_path / 'o'} --set=study.seed=9 "
+            "'--set=task.note=\"a b\"'") in result.output

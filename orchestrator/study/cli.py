@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shlex
 import sys
 
 import click
@@ -49,9 +50,10 @@ def study(study_file, scheduler, workers, threads_per_worker, out, resume, retry
                         retry_failed=retry_failed, batch_size=batch_size,
                         progress=not no_progress and sys.stderr.isatty(), log=echo)
     except KeyboardInterrupt:
+        again = [study_file, "--resume"] + (["--out", out] if out else [])
+        again += [f"--set={item}" for item in overrides]  # the same study (same digest)
         echo(f"interrupted: the finished points are in {output_dir(definition, out)}; "
-             f"continue with: telecosim study {study_file} --resume"
-             + (f" --out {out}" if out else ""))
+             f"continue with: telecosim study {shlex.join(str(a) for a in again)}")
         sys.exit(130)
     ok = run.counts.get("ok", 0)
     failed = run.n_points - ok
