@@ -418,6 +418,9 @@ def load_system(path, overrides=()) -> System:
 
 
 def _known_keys(doc: Document) -> None:
+    if "study" in doc.data and "components" not in doc.data:
+        raise doc.error("is a study file, not a system config.", "study",
+                        "run it with `telecosim study`.")
     for key in doc.data:
         if key not in TOP_LEVEL_KEYS:
             raise doc.error(f"unknown key {key!r}.", key, f"use one of {', '.join(TOP_LEVEL_KEYS)}.")

@@ -171,6 +171,11 @@ def test_misspelt_keys_are_errors_not_ignored(tmp_path, text, key):
     assert err.line == line_of(BASE + "\n" + text, key.split(".")[-1])
 
 
+def test_a_study_file_given_as_system_config_says_so(tmp_path):
+    err = error_of(tmp_path, '[study]\nbase = "base.toml"\n[[parameter]]\nname = "k"\n')
+    assert err.key == "study" and "study file" in err.message and "telecosim study" in err.fix
+
+
 def test_misspelt_analysis_keys_are_errors(tmp_path):
     from orchestrator.analysis.from_config import load_case
 

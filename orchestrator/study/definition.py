@@ -230,6 +230,9 @@ def load_study(path, overrides=()) -> Study:
         On any mistake in the study file or its base config, naming file, line and key.
     """
     doc = load_document(path, overrides)
+    if "components" in doc.data and "study" not in doc.data:
+        raise doc.error("is a system config, not a study file.", "components",
+                        "run it with `telecosim run`, or name it as `base` in a study file.")
     _known(doc, "", doc.data, SECTIONS)
     study_table = _table(doc, "study", STUDY_KEYS)
     name = study_table.get("name", Path(path).stem)
