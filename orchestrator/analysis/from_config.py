@@ -19,6 +19,7 @@ from .cost import KINDS, Grid, GridError
 from .environment import (MODELS, Environment, EnvironmentModelError, make_environment,
                           through_teleoperator)
 from .operator import operator_admittance
+from .scattering import wave_variables
 
 OPTIMIZE_DEFAULTS = {"class": "diagonal", "bounds": "nonneg", "b_max": 100.0, "seed": 0,
                      "swarm": 40, "iterations": 100, "restarts": 3}
@@ -171,7 +172,7 @@ def load_case(doc: Document) -> Case:
     if mode == "wave":
         if not sc["b"] > 0:
             raise doc.error("wave impedance must be > 0.", "components.scattering_l.b", "use b > 0.")
-        B, theta = np.diag([np.sqrt(sc["b"]), 1 / np.sqrt(sc["b"])]), np.pi / 4
+        B, theta = wave_variables(sc["b"])
     human = _params(doc, "human", "Human") if doc.get("components.human") else {}
     hsi = _params(doc, "hsi", "HSI") if doc.get("components.hsi") else {}
     return Case(env=env, T1=T1, T2=T2, B=B, theta=theta, mode=mode,
