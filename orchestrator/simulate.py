@@ -114,7 +114,7 @@ def engine_runner(engine: str = "auto"):
     try:
         from . import engine as compiled
 
-        available = getattr(compiled, "available", lambda: True)()
+        available = compiled.available()
     except ImportError as exc:
         compiled, available, why = None, False, str(exc)
     else:
