@@ -93,9 +93,10 @@ def build_component(name: str, force: bool = False) -> BuildResult:
         (src / "vr.h").write_text(c_header(spec))
         (src / "spec.toml").write_text(spec.path.read_text())
         c_files = sorted(p.name for p in src.glob("*.c"))
+        user_flags = [f for f in CFLAGS if f != "-Werror"]  # another gcc may warn about more
         (src / "build.sh").write_text(
             "#!/bin/sh\n# Rebuild the shared library of this FMU from its sources (Linux, gcc).\n"
-            f"cd \"$(dirname \"$0\")\" && gcc {' '.join(CFLAGS)} -I. -o {name}.so {' '.join(c_files)} -lm\n")
+            f"cd \"$(dirname \"$0\")\" && gcc {' '.join(user_flags)} -I. -o {name}.so {' '.join(c_files)} -lm\n")
         (src / "build.hash").write_text(source_hash(name))
         binary = tmp / "binaries" / "linux64" / f"{name}.so"
         binary.parent.mkdir(parents=True)

@@ -229,3 +229,18 @@ def test_string_start_values_are_escaped_in_the_c_header(tmp_path):
                    check=True, capture_output=True)
     out = subprocess.run([str(tmp_path / "main")], check=True, capture_output=True, text=True).stdout
     assert out == text
+
+
+def test_the_shipped_sources_rebuild_the_binary(fmus, tmp_path):
+    """sources/build.sh compiles the FMU's sources into a library exporting the FMI functions
+    (without -Werror: a user's newer gcc may warn about more)."""
+    import subprocess
+
+    with zipfile.ZipFile(fmus["SpringDamper"]) as archive:
+        archive.extractall(tmp_path)
+    script = tmp_path / "sources" / "build.sh"
+    assert "-Werror" not in script.read_text()
+    subprocess.run(["sh", str(script)], check=True, capture_output=True)
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / "sources" / "SpringDamper.so")],
+                             check=True, capture_output=True, text=True).stdout
+    assert " fmi2DoStep" in symbols and " fmi2Instantiate" in symbols
