@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from orchestrator.cli import main
-from orchestrator.config import load_document
+from orchestrator.config import ConfigError, load_document
 from orchestrator.study import load_results, load_study, run_study
 from orchestrator.study.plots import heatmap_data
 from orchestrator.spec import ROOT
@@ -106,6 +106,31 @@ impedance_at = [10.0]
         assert row.channel_energy_final == float(direct["E:channel"][-1])
         assert row.sim_error is None and row.sim_time == pytest.approx(0.5, abs=1e-12)
         assert len(row.Zh_abs) == 1
+
+
+@pytest.mark.parametrize("option, key", [
+    ('force = "environment.force"', "task.force"),
+    ('settling = {signal = "hsi.speed"}', "task.settling"),
+    ('engine = "fast"', "task.engine"),
+    ("impedance_at = [0.0, 10.0]", "task.impedance_at"),
+])
+def test_cosim_option_mistakes_are_told_before_computing(tmp_path, fmus, option, key):
+    path = tmp_path / "cosim.toml"
+    path.write_text(f"""
+[study]
+base = {json.dumps(str(EYE))}
+[[parameter]]
+name = "T1"
+path = "components.channel.T1"
+values = [0.01]
+[task]
+kind = "cosim"
+{option}
+""")
+    with pytest.raises(ConfigError) as info:
+        run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
+    assert info.value.key == key and info.value.line == 10
+    assert not (tmp_path / "out" / "results.sqlite").exists()
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "configs" / "studies").glob("*.toml")),

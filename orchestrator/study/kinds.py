@@ -243,8 +243,37 @@ def check(study) -> None:
         from ..simulate import load
 
         system = load(apply_first_point(study))
+        _check_cosim(doc, task, system)
         for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
             build_component(name)    # once here: workers run with build=False
+
+
+def _check_cosim(doc, task, system) -> None:
+    """The cosim options name signals the run records and valid settings (else every point
+    would fail the same way after its co-simulation)."""
+    from ..results import energy_signals
+    from ..simulate import ENGINES
+
+    recorded = {".".join(s) for s in system.record + energy_signals(system)}
+    settling = task.get("settling", {})
+    if not isinstance(settling, dict) or (settling and "signal" not in settling):
+        raise doc.error(f"must be a table {{signal, band}}, got {settling!r}.", "task.settling",
+                        'write settling = {signal = "environment.f_e", band = 0.02}.')
+    for key, signal in (("task.force", task.get("force", "environment.f_e")),
+                        ("task.settling", settling.get("signal"))):
+        if signal is not None and signal not in recorded:
+            raise doc.error(f"{signal!r} is not a signal the co-simulation records.", key,
+                            f"use one of {', '.join(sorted(recorded))} (or add it to the base "
+                            "config's [record] signals).")
+    if task.get("engine", "auto") not in ENGINES:
+        raise doc.error(f"must be one of {', '.join(ENGINES)}, got {task['engine']!r}.", "task.engine")
+    frequencies = task.get("impedance_at")
+    if frequencies is not None and frequencies != "multisine" and not (
+            isinstance(frequencies, list) and frequencies
+            and all(isinstance(w, (int, float)) and not isinstance(w, bool) and w > 0
+                    for w in frequencies)):
+        raise doc.error(f"must be \"multisine\" or a list of frequencies > 0 (rad/s), got "
+                        f"{frequencies!r}.", "task.impedance_at", 'write impedance_at = "multisine".')
 
 
 def apply_first_point(study) -> dict:
