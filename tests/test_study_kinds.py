@@ -77,6 +77,25 @@ M = {M}
         assert row.M == M
 
 
+@pytest.mark.parametrize("M", ["[[1.0, 0.0]]", "[[1.0, 0.0], [0.0, \"x\"]]", "3"])
+def test_evaluate_cost_needs_a_2x2_M(tmp_path, M):
+    path = tmp_path / "cost.toml"
+    path.write_text(f"""
+[study]
+base = {json.dumps(str(MSD))}
+[[parameter]]
+name = "k"
+path = "components.environment.k"
+values = [2000.0]
+[task]
+kind = "evaluate_cost"
+M = {M}
+""")
+    with pytest.raises(ConfigError, match="2x2 matrix") as info:
+        run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
+    assert info.value.key == "task.M"
+
+
 def test_cosim_metrics_equal_a_direct_simulation(tmp_path):
     """Two delays x wave variables: the stored metrics are those of simulate() itself."""
     from orchestrator.simulate import simulate

@@ -236,6 +236,14 @@ def check(study) -> None:
             raise doc.error(f"must be a whole number >= 0, got {runs!r}.", "task.swarm_runs")
         if task.get("supply", "sweep") not in ("sweep", "lmi"):
             raise doc.error("must be 'sweep' or 'lmi'.", "task.supply")
+    if kind == "evaluate_cost" and "M" in task:
+        M = task["M"]
+        if not (isinstance(M, list) and len(M) == 2 and all(
+                isinstance(row, list) and len(row) == 2 and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+                    for v in row) for row in M)):
+            raise doc.error(f"must be a 2x2 matrix of finite numbers, got {M!r}.", "task.M",
+                            "write M = [[1.0, 0.0], [0.0, 1.0]].")
     if kind in ("optimize", "evaluate_cost"):
         _case(apply_first_point(study), study.base_path)   # the base must be an analysis case
     if kind == "cosim":
