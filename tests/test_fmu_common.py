@@ -244,3 +244,18 @@ def test_the_shipped_sources_rebuild_the_binary(fmus, tmp_path):
     symbols = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / "sources" / "SpringDamper.so")],
                              check=True, capture_output=True, text=True).stdout
     assert " fmi2DoStep" in symbols and " fmi2Instantiate" in symbols
+
+
+def test_values_stay_readable_in_the_error_state(fmus):
+    """FMI 2.0 allows fmi2GetXXX in the error state (values for debugging only): the refused
+    parameter can be read back, while stepping stays refused until fmi2Reset."""
+    from fmpy.fmi1 import FMICallException
+
+    with V.Fmu(fmus["HSI"]) as fmu:
+        inst = fmu.instance(initialize=False)
+        with pytest.raises(FMICallException):
+            inst.initialize({"m_d": -0.5, "scheme": "zoh"})
+        assert inst.get("m_d", "scheme") == [-0.5, b"zoh"]
+        with pytest.raises(FMICallException):
+            inst.step(1e-3)
+        inst.free()

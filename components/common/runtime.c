@@ -345,7 +345,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
                        fmi2Real value[]) {
     Component *c = comp;
     size_t k;
-    CHECK_COMPONENT(c, "fmi2GetReal");
+    if (!c) return fmi2Error; /* allowed in the error state too: values for debugging */
     if (nvr && (!vr || !value)) return fmi2Error;
     if (!ensure_outputs(c)) return fmi2Error;
     for (k = 0; k < nvr; k++) {
@@ -359,7 +359,7 @@ fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
                           fmi2Integer value[]) {
     Component *c = comp;
     size_t k;
-    CHECK_COMPONENT(c, "fmi2GetInteger");
+    if (!c) return fmi2Error; /* allowed in the error state too: values for debugging */
     if (nvr && (!vr || !value)) return fmi2Error;
     if (!ensure_outputs(c)) return fmi2Error;
     for (k = 0; k < nvr; k++) {
@@ -373,7 +373,7 @@ fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
                           fmi2Boolean value[]) {
     Component *c = comp;
     size_t k;
-    CHECK_COMPONENT(c, "fmi2GetBoolean");
+    if (!c) return fmi2Error; /* allowed in the error state too: values for debugging */
     if (nvr && (!vr || !value)) return fmi2Error;
     if (!ensure_outputs(c)) return fmi2Error;
     for (k = 0; k < nvr; k++) {
@@ -387,7 +387,7 @@ fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size
                          fmi2String value[]) {
     Component *c = comp;
     size_t k;
-    CHECK_COMPONENT(c, "fmi2GetString");
+    if (!c) return fmi2Error; /* allowed in the error state too: values for debugging */
     if (nvr && (!vr || !value)) return fmi2Error;
     for (k = 0; k < nvr; k++) {
         if (!check_vr(c, "fmi2GetString", vr[k], N_S)) return fmi2Error;
