@@ -1,5 +1,6 @@
 /* telecosim: passive discretisation of a velocity-in, force-out environment (and, with its
- * state read directly, of any single-input LTI block such as the HSI).
+ * state read directly, of any LTI block of at most LTI_MAX_IN inputs: the HSI, the pd
+ * teleoperator).
  *
  *   f = mass * dv/dt + C x + D v,   dx/dt = A x + B v      (at most LTI_MAX states)
  *

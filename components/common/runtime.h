@@ -2,7 +2,7 @@
  *
  * The runtime owns the FMI state machine, argument checks, variable storage, logging,
  * FMU-state save/restore/serialisation and the dynamic buffers; a model supplies only
- * its equations through the four hooks declared at the end of this file.
+ * its equations through the three hooks declared at the end of this file.
  *
  * Each component folder holds model.h (its ModelData struct and MODEL_NBUF) and model.c;
  * vr.h (value references, start values, names) is generated from its spec.toml.
