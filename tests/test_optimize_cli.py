@@ -75,3 +75,6 @@ def test_bad_input_is_a_clear_error(tmp_path):
         result = CliRunner().invoke(main, ["analyze", SECTION5, "--out", str(tmp_path), "--set", override])
         assert result.exit_code == 2, (override, result.output)
         assert key in result.output and "Fix:" in result.output and "Traceback" not in result.output
+    result = CliRunner().invoke(main, ["optimize", SECTION5, "--out", str(tmp_path), "--seed", "-1"])
+    assert result.exit_code == 2 and "--seed" in result.output           # numpy needs seeds >= 0
+    assert "Traceback" not in result.output

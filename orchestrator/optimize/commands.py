@@ -133,7 +133,7 @@ def analyze(config, out, overrides):
 @click.argument("config", type=click.Path())
 @click.option("--class", "cls", type=click.Choice(CLASSES), default=None, help="Class of B (default: [optimize] class).")
 @click.option("--bounds", type=click.Choice(BOUNDS), default=None, help="Bounds of B (default: [optimize] bounds).")
-@click.option("--seed", type=int, default=None, help="Swarm seed (default: [optimize] seed).")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Swarm seed (default: [optimize] seed).")
 @click.option("--out", "out", default=None, help="Output directory (default: [output] dir or out/<config>).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a config value.")
 @click.option("--apply", "apply_", is_flag=True, help="Also write a copy of the config with the optimised B and theta.")
