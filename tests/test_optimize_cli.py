@@ -75,6 +75,10 @@ def test_bad_input_is_a_clear_error(tmp_path):
         result = CliRunner().invoke(main, ["analyze", SECTION5, "--out", str(tmp_path), "--set", override])
         assert result.exit_code == 2, (override, result.output)
         assert key in result.output and "Fix:" in result.output and "Traceback" not in result.output
+    result = CliRunner().invoke(main, ["analyze", SECTION5, "--out", str(tmp_path), "--set",
+                                       "components.environment.k=0", "--set", "components.environment.b=0"])
+    assert result.exit_code == 2 and "[components.environment]" in result.output
+    assert "free space" in result.output and "Traceback" not in result.output
     result = CliRunner().invoke(main, ["optimize", SECTION5, "--out", str(tmp_path), "--seed", "-1"])
     assert result.exit_code == 2 and "--seed" in result.output           # numpy needs seeds >= 0
     assert "Traceback" not in result.output

@@ -15,10 +15,21 @@ from .structure import BOUNDS, CLASSES
 def _indices(case, doc):
     """``(env, left, lmi)`` IF-OFP indices: the sweep (exact to rounding) is used, the KYP LMI
     (cvxpy, accurate to the solver's ~1e-8) cross-checks it."""
+    import numpy as np
+
     from ..analysis.dissipativity import family_indices, ifofp_sweep
 
-    env = family_indices(case.env.polys, "sweep")
-    lmi = family_indices(case.env.polys, "lmi")
+    if any(not np.any(num) for num, _ in case.env.polys):
+        raise doc.error("the environment's impedance is zero (free space): it has no finite "
+                        "output-feedback index to design M for.", "components.environment",
+                        "give the environment a stiffness or damping > 0.")
+    try:
+        env = family_indices(case.env.polys, "sweep")
+        lmi = family_indices(case.env.polys, "lmi")
+    except ValueError as exc:  # e.g. Z_e = 0 (k = b = 0): no finite output-feedback index
+        raise doc.error(f"the environment's impedance has no finite IF-OFP indices ({exc}).",
+                        "components.environment", "check the environment parameters (a zero "
+                        "impedance, e.g. k = b = 0, cannot be analysed).") from None
     for name in ("delta", "eps"):
         a, b = getattr(env, name), getattr(lmi, name)
         if abs(a - b) > 1e-5 * max(1.0, abs(a)):
