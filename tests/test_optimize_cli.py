@@ -82,3 +82,11 @@ def test_bad_input_is_a_clear_error(tmp_path):
     result = CliRunner().invoke(main, ["optimize", SECTION5, "--out", str(tmp_path), "--seed", "-1"])
     assert result.exit_code == 2 and "--seed" in result.output           # numpy needs seeds >= 0
     assert "Traceback" not in result.output
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    result = CliRunner().invoke(main, ["analyze", SECTION5, "--out", str(blocker / "out")])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert result.output.splitlines()[-1].startswith("error: ") and str(blocker) in result.output
