@@ -163,3 +163,27 @@ def test_a_missing_compiler_is_a_build_error(tmp_path, monkeypatch):
     with pytest.warns(RuntimeWarning, match="gcc was not found"):
         assert not engine.available()
     assert list((tmp_path / "cache").iterdir()) == []  # no partial library left
+
+
+@pytest.mark.parametrize("damage", ["record", "initial", "slots", "instance", "tears"])
+def test_an_inconsistent_plan_is_refused_before_the_c_code_runs(fmus, damage):
+    """Indices out of range would read or write outside the C tables: a ValueError instead."""
+    import dataclasses
+
+    from orchestrator.plan import Get, SolveLoop
+
+    plan = plan_of(CONFIGS / "section5.toml", "simulation.stop=0.01")
+    k, loop = next((k, op) for k, op in enumerate(plan.point) if isinstance(op, SolveLoop))
+    j, get = next((j, op) for j, op in enumerate(loop.ops) if isinstance(op, Get))
+    if damage == "record":
+        plan = dataclasses.replace(plan, record=np.array([plan.n_slots]))
+    elif damage == "initial":
+        plan = dataclasses.replace(plan, initial=plan.initial[:-1])
+    elif damage == "tears":
+        plan.point[k] = dataclasses.replace(loop, computed=loop.computed[:-1])
+    else:
+        bad = (dataclasses.replace(get, slots=get.slots + (0,)) if damage == "slots"
+               else dataclasses.replace(get, instance=len(plan.instances)))
+        plan.point[k] = dataclasses.replace(loop, ops=loop.ops[:j] + (bad,) + loop.ops[j + 1:])
+    with pytest.raises(ValueError, match="inconsistent plan"):
+        run_with(plan, run_plan)

@@ -124,10 +124,30 @@ class _Tables:
         self.n_point = len(point)
 
     def _call(self, op) -> tuple:
+        if len(op.vrs) != len(op.slots):
+            raise ValueError(f"inconsistent plan: {op} has {len(op.vrs)} value references "
+                             f"for {len(op.slots)} slots")
         offset = len(self.slots)
         self.vrs.extend(op.vrs)
         self.slots.extend(op.slots)
         return (OP_GET if isinstance(op, Get) else OP_SET, op.instance, len(op.vrs), offset)
+
+    def check(self, plan: Plan) -> None:
+        """Refuse indices that would make the C code read or write out of bounds (where the
+        Python master raises IndexError)."""
+        n, count = plan.n_slots, len(plan.instances)
+        if len(plan.initial) != n:
+            raise ValueError(f"inconsistent plan: {len(plan.initial)} initial values for {n} slots")
+        slots = [*self.slots, *(int(s) for s in plan.record)]
+        if any(not 0 <= s < n for s in slots):
+            raise ValueError(f"inconsistent plan: a slot index outside 0 .. {n - 1}")
+        instances = [*plan.do_step, *(op[1] for op in self.ops if op[0] != OP_LOOP)]
+        if any(not 0 <= i < count for i in instances):
+            raise ValueError(f"inconsistent plan: an instance index outside 0 .. {count - 1}")
+        for op in self.loop_ops:
+            if not op.unknowns or len(op.unknowns) != len(op.computed):
+                raise ValueError(f"inconsistent plan: the loop through {', '.join(op.signals)} has "
+                                 f"{len(op.unknowns)} unknowns and {len(op.computed)} computed values")
 
     def struct(self, plan: Plan) -> _Plan:
         instances = []
@@ -196,6 +216,7 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
         from tqdm import tqdm
     lib = _library()
     tables = _Tables(plan)
+    tables.check(plan)
     struct = tables.struct(plan)
     shape = (plan.n_steps + 1, len(plan.record))
     if out is None:
