@@ -200,7 +200,7 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         elif error.function.startswith("loading"):
             message += (f" (the FMU of [components.{error.instance}] has no usable binary for "
                         "this platform)")
-        else:
+        elif error.function != "fmi2Instantiate":  # (that one is about the FMU, not values)
             message += f" (check the values in [components.{error.instance}])"
     series = _results.energies(system, plan.record_names, trace.times, trace.data)
     steps = max(len(trace.times) - 1, 0)

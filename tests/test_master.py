@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import warnings
 import zipfile
 from pathlib import Path
@@ -77,6 +78,21 @@ def test_fmu_without_a_usable_binary_is_a_clear_failure(fmus, tmp_path, binary):
     assert "instance 'environment'" in message and "shared library" in message
     assert "no usable binary" in message and len(info.value.result.times) == 0
     assert os.getcwd() == cwd
+
+
+def test_fmu_whose_guid_does_not_match_its_binary_says_so(fmus, tmp_path):
+    stale = tmp_path / "Stale.fmu"
+    with zipfile.ZipFile(fmus["SpringDamper"]) as source, zipfile.ZipFile(stale, "w") as target:
+        for name in source.namelist():
+            data = source.read(name)
+            if name == "modelDescription.xml":
+                data = re.sub(rb'guid="[^"]+"', b'guid="{00000000-0000-0000-0000-000000000000}"', data)
+            target.writestr(name, data)
+    with pytest.raises(SimulationError) as info:
+        run([f'components.environment.fmu="{stale}"'], engine="python", build=False)
+    message = str(info.value)
+    assert "fmi2Instantiate failed" in message and "does not match" in message
+    assert "check the values" not in message        # not a parameter problem
 
 
 def test_cli_run_refuses_an_output_directory_it_cannot_create(fmus, tmp_path):
