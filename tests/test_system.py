@@ -186,4 +186,6 @@ def test_no_hidden_delay_through_a_chain_of_static_fmus(fmus, tmp_path):
 def test_jacobi_delays_each_connection_by_a_step(fmus, tmp_path):
     result = chain(tmp_path, "jacobi")
     arrived = result["scattering_r.xdot_s"]
-    assert np.flatnonzero(np.abs(arrived) > 1e-12)[0] > 11
+    # two connections from human to scattering_r's output (xdot_d -> xdot_m, u_l -> u_r),
+    # one step each: the step sent at row 11 arrives at row 13
+    assert np.flatnonzero(np.abs(arrived) > 1e-12)[0] == 13
