@@ -26,7 +26,7 @@ from ..cli import user_errors
 @click.option("--batch-size", type=click.IntRange(min=1),
               help="Points per Dask task (default: automatic).")
 @click.option("--set", "overrides", multiple=True, metavar="DOTTED.PATH=VALUE",
-              help="Override a value of the study file, e.g. --set task.restarts=5.")
+              help="Override a value of the study file, e.g. --set task.swarm_runs=5.")
 @click.option("--no-progress", is_flag=True,
               help="No progress bar (it is off anyway when stderr is not a terminal).")
 @user_errors
