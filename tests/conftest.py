@@ -27,7 +27,7 @@ def fmus():
 class Slave:
     """One FMU instance driven step by step through fmpy's ``FMU2Slave``.
 
-    Log messages of the instance are collected in ``messages`` (formatted, one string each).
+    Log messages of the instance are collected in ``messages`` (``"[STATUS] text"``, one each).
 
     Parameters
     ----------
@@ -40,24 +40,17 @@ class Slave:
     """
 
     def __init__(self, path, unzip_dir, instance="instance"):
-        from ctypes import byref
-
         from fmpy import read_model_description
-        from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE, free)
-        from fmpy.logging import addLoggerProxy
+        from fmpy.fmi2 import FMU2Slave
+
+        from orchestrator.plan import _callbacks
 
         description = read_model_description(path)
         self.variables = {v.name: v for v in description.modelVariables}
         self.messages = []
-        self._logger = fmi2CallbackLoggerTYPE(
-            lambda env, name, status, category, message: self.messages.append(message.decode()))
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = self._logger
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self._callbacks))
+        # fmpy's native logger proxy has one target per process: go through the router that
+        # every other instance uses, or messages land in the list of the last one created
+        self._callbacks = _callbacks(self.messages)
         self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
                              modelIdentifier=description.coSimulation.modelIdentifier,
                              instanceName=instance)

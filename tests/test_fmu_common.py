@@ -259,3 +259,15 @@ def test_values_stay_readable_in_the_error_state(fmus):
         with pytest.raises(FMICallException):
             inst.step(1e-3)
         inst.free()
+
+
+def test_messages_reach_their_instance_whatever_was_opened_after(slave, fmus):
+    """fmpy's logger proxy has one target per process: an instance opened later (here through
+    orchestrator.validate) must not take the messages of an earlier one."""
+    hsi = slave("HSI")
+    with V.Fmu(fmus["SpringDamper"]) as other:
+        later = other.instance()
+        with pytest.raises(Exception):
+            hsi.initialize(m_d=-1.0)
+        later.close()
+    assert any("parameter m_d" in message for message in hsi.messages), hsi.messages
