@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .impedance import characteristic, displayed_impedance
+from .impedance import characteristic
 
 KINDS = ("linear", "log")
 
