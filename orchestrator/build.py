@@ -1,7 +1,7 @@
 """Compile the C components into FMI 2.0 co-simulation FMUs in ``fmus/``.
 
 A component is rebuilt only when one of its inputs changed: its folder, the shared runtime
-(``components/common``), the spec generator, or the compiler flags. The hash of those inputs
+(``components/common``), the spec generator, the FMI headers, or the compiler flags. The hash of those inputs
 is stored inside the FMU (``sources/build.hash``) so a fresh checkout with up-to-date FMUs
 does not rebuild.
 """
@@ -56,6 +56,9 @@ def source_hash(name: str) -> str:
     for path in _sources(name) + _common_sources() + [generator, Path(__file__)]:
         digest.update(str(path.relative_to(COMPONENTS_DIR.parent)).encode())
         digest.update(path.read_bytes())
+    for header in FMI_HEADER_FILES:  # compiled in too (they come with fmpy)
+        digest.update(header.encode())
+        digest.update((FMI_HEADERS / header).read_bytes())
     digest.update(" ".join(CFLAGS).encode())
     return digest.hexdigest()
 

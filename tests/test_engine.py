@@ -187,3 +187,4 @@ def test_an_inconsistent_plan_is_refused_before_the_c_code_runs(fmus, damage):
         plan.point[k] = dataclasses.replace(loop, ops=loop.ops[:j] + (bad,) + loop.ops[j + 1:])
     with pytest.raises(ValueError, match="inconsistent plan"):
         run_with(plan, run_plan)
+
