@@ -207,3 +207,30 @@ def test_state_restore_continues_bit_for_bit(slave):
         slave("Human").initialize(**parameters), slave("Human", "other").initialize(),
         point, 150, 400)
     assert np.array_equal(restored, reference) and np.array_equal(deserialised, reference)
+
+
+def test_csv_reads_decimal_points_in_a_comma_locale(slave, tmp_path, monkeypatch):
+    """An importer running in a locale with a decimal comma (setlocale in the process) still
+    gets the table as written: the FMU parses it in the C locale."""
+    import locale
+    import shutil
+    import subprocess
+
+    if shutil.which("localedef") is None:
+        pytest.skip("localedef is not available to make a de_DE locale")
+    subprocess.run(["localedef", "-i", "de_DE", "-f", "UTF-8", str(tmp_path / "de_DE.UTF-8")],
+                   capture_output=True)  # exit status 1 means warnings only
+    monkeypatch.setenv("LOCPATH", str(tmp_path))
+    saved = locale.setlocale(locale.LC_NUMERIC)
+    try:
+        locale.setlocale(locale.LC_NUMERIC, "de_DE.UTF-8")
+    except locale.Error:
+        pytest.skip("the de_DE.UTF-8 locale could not be made")
+    try:
+        assert locale.localeconv()["decimal_point"] == ","
+        path = tmp_path / "motion.csv"
+        path.write_text("t, x_d\n0, 0\n0.5, 0.004\n1.0, -0.002\n")
+        t, x, v = run_profile(slave, steps=1500, profile="csv", csv_file=str(path))
+    finally:
+        locale.setlocale(locale.LC_NUMERIC, saved)
+    check_csv_run(t, x, v, *read_table(path), COMMON["t_start"], COMMON["offset"])

@@ -6,6 +6,7 @@
  * linear, xddot_d = 0). xddot_m is the importer's derivative of the input xdot_m when given,
  * else the backward difference (xdot_m - xdot_m_prev) / h_prev. See docs/components.md. */
 #include <errno.h>
+#include <locale.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -108,6 +109,7 @@ static int load_csv(Component *c) {
     DynBuf *times = &c->buf[0], *values = &c->buf[1];
     int lineno = 0, first_content = 1, ok = 1;
     FILE *f;
+    locale_t numeric, previous = (locale_t)0;
     buf_clear(times);
     buf_clear(values);
     if (!S(csv_file)[0]) {
@@ -120,6 +122,9 @@ static int load_csv(Component *c) {
                   "folder, then at the path as given)", S(csv_file));
         return 0;
     }
+    /* strtod reads a decimal point whatever locale the importer set (this thread only) */
+    numeric = newlocale(LC_NUMERIC_MASK, "C", (locale_t)0);
+    if (numeric) previous = uselocale(numeric);
     while (ok && fgets(line, sizeof line, f)) {
         double t, x;
         lineno++;
@@ -143,6 +148,10 @@ static int load_csv(Component *c) {
             ok = 0;
         }
         first_content = 0;
+    }
+    if (numeric) {
+        uselocale(previous);
+        freelocale(numeric);
     }
     if (ok && ferror(f)) {
         log_error(c, "parameter csv_file = '%s': read error", path);
