@@ -90,3 +90,21 @@ def test_unwritable_output_is_a_clear_error(tmp_path):
     result = CliRunner().invoke(main, ["analyze", SECTION5, "--out", str(blocker / "out")])
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert result.output.splitlines()[-1].startswith("error: ") and str(blocker) in result.output
+
+
+def test_applied_copy_keeps_relative_fmu_paths_working(fmus, tmp_path):
+    """A component given as an .fmu path relative to the config still resolves from the copy
+    that --apply writes into the output directory."""
+    import shutil
+
+    from orchestrator.system import load_system
+
+    (tmp_path / "models").mkdir()
+    shutil.copy(fmus["Human"], tmp_path / "models" / "MyHuman.fmu")
+    config = tmp_path / "section5.toml"
+    config.write_text(Path(SECTION5).read_text().replace('fmu = "Human"', 'fmu = "models/MyHuman.fmu"', 1))
+    result = run("optimize", str(config), "--out", str(tmp_path / "out" / "deep"), "--set",
+                 "optimize.iterations=2", "--set", "optimize.restarts=1", "--apply")
+    assert result.exit_code == 0, result.output
+    copy = load_system(tmp_path / "out" / "deep" / "section5_optimized.toml")
+    assert copy.components["human"].path.resolve() == (tmp_path / "models" / "MyHuman.fmu").resolve()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
@@ -198,11 +199,17 @@ def optimize(config, cls, bounds, seed, out, overrides, apply_):
 
 def apply_design(config: Path, overrides, B, theta: float, target: Path) -> Path:
     """Copy ``config`` (with its ``--set`` overrides) to ``target`` with ``B`` and ``theta`` (rad) in both
-    scattering blocks (``mode = "generalized"``), keeping the file's comments and layout."""
+    scattering blocks (``mode = "generalized"``), keeping the file's comments and layout; ``.fmu``
+    paths relative to ``config`` are rewritten relative to ``target``'s folder."""
     import tomlkit
 
     doc = tomlkit.parse(config.read_text(encoding="utf-8"))
     apply_overrides(doc, overrides)
+    for table in doc.get("components", {}).values():  # .fmu paths relative to the config:
+        fmu = table.get("fmu")                         # relative to the copy now
+        if isinstance(fmu, str) and fmu.endswith(".fmu") and not Path(fmu).is_absolute() \
+                and (config.parent / fmu).is_file():
+            table["fmu"] = os.path.relpath((config.parent / fmu).resolve(), target.parent.resolve())
     from . import design_values
 
     values = design_values(B, theta)
