@@ -341,47 +341,26 @@ static int settable(Component *c, const char *fname, const char *name, int causa
     return 0;
 }
 
-fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[]) {
-    Component *c = comp;
-    size_t k;
-    if (!c) return fmi2Error; /* allowed in the error state too: values for debugging */
-    if (nvr && (!vr || !value)) return fmi2Error;
-    if (!ensure_outputs(c)) return fmi2Error;
-    for (k = 0; k < nvr; k++) {
-        if (!check_vr(c, "fmi2GetReal", vr[k], N_R)) return fmi2Error;
-        value[k] = c->r[vr[k]];
+/* fmi2GetReal, fmi2GetInteger, fmi2GetBoolean: the values of one type, outputs brought up to
+ * date first; allowed in the error state too (FMI 2.0: values for debugging) */
+#define GETTER(fname, ctype, count, values)                                               \
+    fmi2Status fname(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,     \
+                     ctype value[]) {                                                   \
+        Component *c = comp;                                                            \
+        size_t k;                                                                       \
+        if (!c) return fmi2Error;                                                       \
+        if (nvr && (!vr || !value)) return fmi2Error;                                   \
+        if (!ensure_outputs(c)) return fmi2Error;                                       \
+        for (k = 0; k < nvr; k++) {                                                     \
+            if (!check_vr(c, #fname, vr[k], count)) return fmi2Error;                   \
+            value[k] = c->values[vr[k]];                                                \
+        }                                                                               \
+        return fmi2OK;                                                                  \
     }
-    return fmi2OK;
-}
 
-fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
-    Component *c = comp;
-    size_t k;
-    if (!c) return fmi2Error; /* allowed in the error state too: values for debugging */
-    if (nvr && (!vr || !value)) return fmi2Error;
-    if (!ensure_outputs(c)) return fmi2Error;
-    for (k = 0; k < nvr; k++) {
-        if (!check_vr(c, "fmi2GetInteger", vr[k], N_I)) return fmi2Error;
-        value[k] = c->i[vr[k]];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[]) {
-    Component *c = comp;
-    size_t k;
-    if (!c) return fmi2Error; /* allowed in the error state too: values for debugging */
-    if (nvr && (!vr || !value)) return fmi2Error;
-    if (!ensure_outputs(c)) return fmi2Error;
-    for (k = 0; k < nvr; k++) {
-        if (!check_vr(c, "fmi2GetBoolean", vr[k], N_B)) return fmi2Error;
-        value[k] = c->b[vr[k]];
-    }
-    return fmi2OK;
-}
+GETTER(fmi2GetReal, fmi2Real, N_R, r)
+GETTER(fmi2GetInteger, fmi2Integer, N_I, i)
+GETTER(fmi2GetBoolean, fmi2Boolean, N_B, b)
 
 fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
