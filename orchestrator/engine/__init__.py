@@ -209,6 +209,12 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
     Trace
         Bit-identical to the Python master's. Never raises for an FMU or loop failure: it is
         returned in ``Trace.error`` (with the rows completed before it).
+
+    Raises
+    ------
+    ValueError
+        For an inconsistent plan (an index outside its slots or instances), before any C code
+        runs, and for an ``out`` of the wrong shape or type.
     """
     if progress is None:
         progress = sys.stderr.isatty()
