@@ -107,7 +107,7 @@ def build_component(name: str, force: bool = False) -> BuildResult:
         result = run_compiler(command)
         if result.returncode != 0:
             raise BuildError(f"gcc failed for component {name}:\n{result.stderr}")
-        (tmp / "modelDescription.xml").write_text(model_description(spec))
+        (tmp / "modelDescription.xml").write_text(model_description(spec, c_files))
         FMUS_DIR.mkdir(exist_ok=True)
         target = fmu_path(name)
         fd, partial = tempfile.mkstemp(prefix=f"{name}-", suffix=".fmu.part", dir=FMUS_DIR)

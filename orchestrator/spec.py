@@ -147,8 +147,9 @@ def _start_text(variable: Variable) -> str:
     return str(variable.start)
 
 
-def model_description(spec: Spec) -> str:
-    """The FMI 2.0 ``modelDescription.xml`` of a spec."""
+def model_description(spec: Spec, source_files=()) -> str:
+    """The FMI 2.0 ``modelDescription.xml`` of a spec; ``source_files`` (names in the FMU's
+    ``sources/`` folder) are listed as ``<SourceFiles>`` so other tools can rebuild it."""
     used_units = sorted({v.unit for v in spec.variables if v.unit})
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
@@ -162,8 +163,13 @@ def model_description(spec: Spec) -> str:
         f'  <CoSimulation modelIdentifier="{spec.name}" canHandleVariableCommunicationStepSize="true"',
         f'    canInterpolateInputs="{"true" if spec.can_interpolate_inputs else "false"}"',
         '    maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true" canSerializeFMUstate="true"',
-        '    canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>',
+        '    canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"'
+        + (">" if source_files else "/>"),
     ]
+    if source_files:
+        lines.append("    <SourceFiles>")
+        lines += [f"      <File name={quoteattr(name)}/>" for name in source_files]
+        lines += ["    </SourceFiles>", "  </CoSimulation>"]
     if used_units:
         lines.append("  <UnitDefinitions>")
         for unit in used_units:
