@@ -183,7 +183,8 @@ def test_a_model_exchange_fmu_is_a_clear_error(roundtrip, tmp_path):
         items = {name: archive.read(name) for name in archive.namelist()}
     (tmp_path / "cs.fmu").write_bytes(items[member])
     _edited_fmu(tmp_path / "cs.fmu", tmp_path / "me.fmu", lambda xml: re.sub(
-        rb"<CoSimulation [^>]*/>", b'<ModelExchange modelIdentifier="SpringDamper"/>', xml))
+        rb"<CoSimulation [^>]*?(/>|>.*?</CoSimulation>)", b'<ModelExchange modelIdentifier="SpringDamper"/>',
+        xml, flags=re.S))
     items[member] = (tmp_path / "me.fmu").read_bytes()
     with zipfile.ZipFile(package, "w") as archive:
         for name, data in items.items():
