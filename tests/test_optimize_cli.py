@@ -31,6 +31,20 @@ def test_analyze_section5(tmp_path):
     assert (tmp_path / "analysis_bode.png").stat().st_size > 0
 
 
+def test_analyze_warns_when_theta_is_not_the_passive_root_for_the_system(tmp_path):
+    """The PD variant with the angle computed for Z_e alone (-80.36 deg): for the slave plus
+    environment eq. (4) gives 60.55 deg, and analyze says so (the loop then diverges,
+    tests/test_cosim_transparency.py)."""
+    pd = str(ROOT / "configs" / "variants" / "section5_pd.toml")
+    wrong = [f"--set=components.{side}.theta=-1.4025422086044537" for side in ("scattering_l", "scattering_r")]
+    result = CliRunner().invoke(main, ["analyze", pd, "--out", str(tmp_path), *wrong])
+    assert result.exit_code == 0, result.output
+    assert "not the channel-passive root" in result.stderr and "60.5485 deg" in result.stderr
+    assert not json.loads((tmp_path / "analysis.json").read_text())["theta_satisfies_eq4"]
+    shipped = CliRunner().invoke(main, ["analyze", pd, "--out", str(tmp_path)])
+    assert "not the channel-passive root" not in shipped.stderr
+
+
 def test_optimize_section5_and_apply(tmp_path):
     result = run("optimize", SECTION5, "--out", str(tmp_path), "--class", "diagonal", "--bounds", "nonneg",
                  "--seed", "3", "--set", "optimize.iterations=30", "--set", "optimize.restarts=1", "--apply")

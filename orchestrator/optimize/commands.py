@@ -114,6 +114,13 @@ def analyze(config, out, overrides):
         raise doc.error(f"{exc}.", "components.scattering_l", "use an invertible, well-conditioned B.") from None
     W = s.W
     eq4 = bool(abs(W[0, 1]) <= 1e-9 * np.max(np.abs(W)) and W[0, 0] > 0 > W[1, 1])
+    if not eq4:
+        passive = scattering_matrix(case.B, Pe)
+        click.echo(f"warning: theta = {s.theta_deg:.4f} deg of the config is not the channel-passive root "
+                   f"of eq. (4) for this system's supply (delta_e, eps_e) = ({env_idx.delta:.6g}, "
+                   f"{env_idx.eps:.6g}), which is {passive.theta_deg:.4f} deg: the delay-independent "
+                   f"stability argument does not hold for this design (delete theta from the config to "
+                   f"have it computed).", err=True)
     prep = _prepared(case, doc)
     J = float(cost_from(s.M, prep))
     poles = poles_in_band(s.M, case.env, case.grid, case.T)
