@@ -33,14 +33,15 @@ static uint64_t splitmix64(uint64_t *state) {
 /* uniform in [0, 1) with 53 random bits */
 static double uniform(uint64_t *state) { return (double)(splitmix64(state) >> 11) * 0x1.0p-53; }
 
-/* draw the jitter, loss flags and noise of the coming communication point */
+/* draw the jitter, loss flags and noise of the coming communication point; only what is
+ * switched on is drawn (each stream still depends on its seed alone) */
 static void draw_point(Component *c) {
     ModelData *m = &c->m;
-    m->jit[FWD] = R(jitter1) * uniform(&m->rng[FWD]);
-    m->lost[FWD] = uniform(&m->rng[FWD]) < R(loss1);
-    m->jit[BWD] = R(jitter2) * uniform(&m->rng[BWD]);
-    m->lost[BWD] = uniform(&m->rng[BWD]) < R(loss2);
-    m->noise = R(d_amplitude) * (2.0 * uniform(&m->rng[NOISE]) - 1.0);
+    m->jit[FWD] = R(jitter1) > 0.0 ? R(jitter1) * uniform(&m->rng[FWD]) : 0.0;
+    m->lost[FWD] = R(loss1) > 0.0 && uniform(&m->rng[FWD]) < R(loss1);
+    m->jit[BWD] = R(jitter2) > 0.0 ? R(jitter2) * uniform(&m->rng[BWD]) : 0.0;
+    m->lost[BWD] = R(loss2) > 0.0 && uniform(&m->rng[BWD]) < R(loss2);
+    m->noise = m->d_kind == D_NOISE ? R(d_amplitude) * (2.0 * uniform(&m->rng[NOISE]) - 1.0) : 0.0;
 }
 
 /* ------------------------------------------------------------------ sample buffers */
