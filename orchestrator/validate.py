@@ -267,6 +267,24 @@ def check_reset(path, n: int = 300) -> Outcome:
     return Outcome(same, "reset run == first run, bit for bit" if same else "reset run differs")
 
 
+def check_zero_step(path, n: int = 300, at: int = 100) -> Outcome:
+    """A communication step of size 0 (allowed by FMI 2.0) changes nothing: a run with one
+    inserted before point ``at`` repeats the plain run bit for bit."""
+    with Fmu(path) as fmu:
+        signals = input_signals(fmu, n, H, 5)
+        plain = fmu.instance("plain")
+        reference = record(plain, signals, H)
+        plain.close()
+        inst = fmu.instance("zero")
+        before = record(inst, signals, H, 0, at)
+        inst.step(0.0)
+        after = record(inst, signals, H, at, n)
+        inst.close()
+    same = np.array_equal(reference, np.vstack([before, after]))
+    return Outcome(same, "run with a zero step == plain run, bit for bit" if same else
+                   "a zero step changed the run")
+
+
 def check_fmu_state(path, n: int = 400, split: int = 150) -> Outcome:
     """Get/set and serialise/deserialise of the FMU state reproduce a continued run bit for bit.
 
@@ -944,6 +962,7 @@ def _generic_checks(path):
             ("standalone simulation", lambda: check_standalone(path)),
             ("two instances", lambda: check_two_instances(path)),
             ("fmi2Reset", lambda: check_reset(path)),
+            ("zero step", lambda: check_zero_step(path)),
             ("FMU state", lambda: check_fmu_state(path)),
             ("bad parameters", lambda: check_bad_parameters(path))]
 

@@ -74,6 +74,14 @@ def test_reset_returns_to_the_start(fmus, name):
 
 
 @pytest.mark.parametrize("name", NAMES)
+def test_a_zero_step_changes_nothing(fmus, name):
+    """fmi2DoStep with h = 0 (legal in FMI 2.0) must leave the run as it was (the trapezoidal
+    blocks once committed their open point there and then integrated the last step twice)."""
+    outcome = V.check_zero_step(fmus[name])
+    assert outcome.passed, outcome.detail
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_fmu_state_reproduces_the_run(fmus, name):
     """Get/set and serialise/deserialise restore everything (delay buffers included)."""
     outcome = V.check_fmu_state(fmus[name])

@@ -9,7 +9,7 @@ from orchestrator import build as build_module
 from orchestrator import validate as V
 from orchestrator.cli import main
 
-GENERIC = ["fmpy validation", "standalone simulation", "two instances", "fmi2Reset", "FMU state",
+GENERIC = ["fmpy validation", "standalone simulation", "two instances", "fmi2Reset", "zero step", "FMU state",
            "bad parameters"]
 
 

@@ -78,11 +78,10 @@ void lti_output(LtiEnv *e, double v, double dv, int has_dv, double *force, doubl
 }
 
 void lti_commit(LtiEnv *e, const double *u, double h) {
+    if (!(h > 0.0)) return; /* a zero step changes nothing: the current point stays open */
     memcpy(e->x, e->x_now, sizeof e->x);
     e->pos = e->pos_now;
-    if (h > 0.0) { /* a zero step changes nothing and keeps the previous point */
-        memcpy(e->u_prev, u, e->ni * sizeof *u);
-        e->h_prev = h;
-        e->has_prev = 1;
-    }
+    memcpy(e->u_prev, u, e->ni * sizeof *u);
+    e->h_prev = h;
+    e->has_prev = 1;
 }
