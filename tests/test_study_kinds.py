@@ -28,6 +28,24 @@ def certified(b, k, cls, bounds):
     return certified_optimum(case.env, case.T, cls, bounds, case.optimize["b_max"], case.grid).J
 
 
+
+def one_axis_study(directory, base, path, values, task):
+    """Write a study of one parameter ``path`` over ``values`` on ``base`` with the ``[task]``
+    lines ``task``; return its file."""
+    name = path.rsplit(".", 1)[-1]
+    study = directory / "study.toml"
+    study.write_text(f"""
+[study]
+base = {json.dumps(str(base))}
+[[parameter]]
+name = "{name}"
+path = "{path}"
+values = {json.dumps(values)}
+[task]
+{task}
+""")
+    return study
+
 def test_fig7_fig8_small_matches_serial_loop_and_draws_heat_maps(tmp_path):
     """3 x 3 on a LocalCluster of 2 processes through the CLI: every J bit-identical to a
     serial loop over the optimizer; four heat maps covering the whole grid."""
@@ -57,18 +75,8 @@ def test_evaluate_cost_equals_the_cost_function(tmp_path):
     from orchestrator.analysis.from_config import load_case
 
     M = [[2.0, 1.0], [-0.5, 0.8]]
-    path = tmp_path / "cost.toml"
-    path.write_text(f"""
-[study]
-base = {json.dumps(str(MSD))}
-[[parameter]]
-name = "k"
-path = "components.environment.k"
-values = [2000.0, 8000.0]
-[task]
-kind = "evaluate_cost"
-M = {M}
-""")
+    path = one_axis_study(tmp_path, MSD, "components.environment.k", [2000.0, 8000.0],
+                          f'kind = "evaluate_cost"\nM = {M}')
     run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
     frame = load_results(tmp_path / "out")
     for row in frame.itertuples():
@@ -79,18 +87,8 @@ M = {M}
 
 @pytest.mark.parametrize("M", ["[[1.0, 0.0]]", "[[1.0, 0.0], [0.0, \"x\"]]", "3"])
 def test_evaluate_cost_needs_a_2x2_M(tmp_path, M):
-    path = tmp_path / "cost.toml"
-    path.write_text(f"""
-[study]
-base = {json.dumps(str(MSD))}
-[[parameter]]
-name = "k"
-path = "components.environment.k"
-values = [2000.0]
-[task]
-kind = "evaluate_cost"
-M = {M}
-""")
+    path = one_axis_study(tmp_path, MSD, "components.environment.k", [2000.0],
+                          f'kind = "evaluate_cost"\nM = {M}')
     with pytest.raises(ConfigError, match="2x2 matrix") as info:
         run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
     assert info.value.key == "task.M"
@@ -134,18 +132,7 @@ impedance_at = [10.0]
     ("impedance_at = [0.0, 10.0]", "task.impedance_at"),
 ])
 def test_cosim_option_mistakes_are_told_before_computing(tmp_path, fmus, option, key):
-    path = tmp_path / "cosim.toml"
-    path.write_text(f"""
-[study]
-base = {json.dumps(str(EYE))}
-[[parameter]]
-name = "T1"
-path = "components.channel.T1"
-values = [0.01]
-[task]
-kind = "cosim"
-{option}
-""")
+    path = one_axis_study(tmp_path, EYE, "components.channel.T1", [0.01], f'kind = "cosim"\n{option}')
     with pytest.raises(ConfigError) as info:
         run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
     assert info.value.key == key and info.value.line == 10
