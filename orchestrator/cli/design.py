@@ -7,8 +7,11 @@ import os
 from pathlib import Path
 
 import click
+import numpy as np
 
 from ..config import ConfigError, apply_overrides, load_document
+from ..optimize.sampled import MARGIN as SAMPLED_MARGIN
+from ..system import load_system
 from ..optimize.structure import BOUNDS, CLASSES, DESIGNS
 from .common import out_option, overrides_option, user_errors
 
@@ -148,17 +151,37 @@ def analyze(config, out, overrides):
                             "test": "eps_l + delta' > 0 and eps' + delta_l > 0 (Section 2.1) with (delta', eps') "
                                     "the certified supply: (delta_e, eps_e) for eq. (4)"},
               "disturbance_peak": dist}
+    result["sampled"] = _sampled_analysis(load_system(config, overrides), s.M)
     _write_json(out_dir / "analysis.json", result)
     bode(out_dir / "analysis_bode.png", s.M, case.env, case.T, lo, hi, title=f"{Path(config).name}: config B")
     click.echo(f"J = {J:.6g}, theta = {s.theta_deg:.4f} deg, stable = {result['stable']} "
                f"({result['stability']['verdict']}) -> {out_dir / 'analysis.json'}")
+    sampled = result["sampled"]
+    if "reason" in sampled and "certificate" not in sampled:
+        click.echo(f"  sampled loop: not analysed ({sampled['reason']})")
+    else:
+        cert, ind = sampled["certificate"], sampled["indices"]
+        click.echo(f"  sampled loop at {sampled['rate']:g} Hz: IF-OFP indices operator side (delta_l, eps_l) = "
+                   f"({ind['operator']['delta']:.6g}, {ind['operator']['eps']:.6g}), remote side (delta_r, eps_r) = "
+                   f"({ind['remote']['delta']:.6g}, {ind['remote']['eps']:.6g}) (continuous: delta_l = "
+                   f"{left_idx.delta:.6g}, eps_l = {left_idx.eps:.6g}, delta_e = {env_idx.delta:.6g}, eps_e = "
+                   f"{env_idx.eps:.6g})")
+        click.echo("  sampled certificate (every whole-step delay): " + (
+            f"certified, margin {cert['margin']:.4g} (tightest at {cert['frequency_hz']:.4g} Hz, |L| = {cert['gain']:.6f})"
+            if cert["certified"] else f"NOT certified: {cert['reason']}"))
 
 
 @click.command()
 @click.argument("config", type=click.Path())
-@click.option("--class", "cls", type=click.Choice(CLASSES + DESIGNS), default=None,
+@click.option("--class", "cls", type=click.Choice(CLASSES + DESIGNS + ("free",)), default=None,
               help="Class of B, or family (eq. 4 with delta' = c in [0, delta_e]) or wave (standard wave "
-                   "variables, optimal b); default: [optimize] class.")
+                   "variables, optimal b), or free (--certify sampled only: both rows of M free); default: [optimize] class.")
+@click.option("--certify", type=click.Choice(("sampled", "continuous")), default=None,
+              help="The certificate designs must pass: sampled (the loop at its rate, for every whole-step "
+                   "delay: docs/analysis.md section 9; the default when the HSI is the physical device, "
+                   "scheme = \"zoh\") or continuous (the paper's IF-OFP argument, eq. 4).")
+@click.option("--margin", type=click.FloatRange(min=0.0), default=None,
+              help="--certify sampled: the smallest certificate margin accepted (default 0.01).")
 @click.option("--bounds", type=click.Choice(BOUNDS), default=None, help="Bounds of B (default: [optimize] bounds).")
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Swarm seed (default: [optimize] seed).")
 @out_option()
@@ -166,7 +189,7 @@ def analyze(config, out, overrides):
 @click.option("--apply", "apply_", is_flag=True, help="Also write a copy of the config with the optimised B and theta "
               "(--class wave: mode = \"wave\" and b).")
 @user_errors
-def optimize(config, cls, bounds, seed, out, overrides, apply_):
+def optimize(config, cls, certify, margin, bounds, seed, out, overrides, apply_):
     """Minimise J over B (certified 1-D search + the paper's particle swarm); write optimum.json and a Bode plot.
 
     --class family: over the certified family (eq. 4 with delta' = c, 0 <= c <= delta_e), with the
@@ -183,7 +206,14 @@ def optimize(config, cls, bounds, seed, out, overrides, apply_):
     settings = dict(case.optimize)
     settings.update({k: v for k, v in (("class", cls), ("bounds", bounds), ("seed", seed)) if v is not None})
     env_idx, left_idx, lmi = _indices(case, doc)
-    _prepared(case, doc)
+    prepared = _prepared(case, doc)
+    system = load_system(config, overrides)
+    if (certify or default_certificate(system)) == "sampled":
+        return _optimize_sampled(config, doc, system, settings, env_idx, prepared, doc.output_dir(out),
+                                 overrides, apply_, SAMPLED_MARGIN if margin is None else margin)
+    if settings["class"] == "free":
+        raise doc.error("--class free is a design set of the sampled certificate only.", "optimize.class",
+                        "add --certify sampled, or choose an eq. (4) class, family or wave.")
     if settings["class"] in DESIGNS:  # the certified family / wave variables: no swarm
         return _optimize_design(config, doc, case, settings, (env_idx, left_idx, lmi), doc.output_dir(out),
                           overrides, apply_)
@@ -320,3 +350,98 @@ def _optimize_design(config, doc, case, settings, indices, out_dir: Path, overri
         values = {"mode": "wave", "b": float(best.b)} if settings["class"] == "wave" else None
         apply_design(Path(config), overrides, best.B, best.theta, target, values=values)
         click.echo(f"config with the optimum: {target}")
+
+
+def default_certificate(system) -> str:
+    """``"sampled"`` when the system's HSI is the physical device (``scheme = "zoh"``: the force
+    held by the DAC), else ``"continuous"``."""
+    devices = [c for c in system.components.values() if c.builtin == "HSI"]
+    return "sampled" if devices and all(c.choice("scheme") == "zoh" for c in devices) else "continuous"
+
+
+def _what_would_pass(config, overrides, cls: str, settings, supply, prepared, margin: float) -> list:
+    """Changes of the loop under which the design set has a sampled-certified member: a faster
+    rate, a more damped device (each alone)."""
+    from ..analysis.certificate import sides
+    from ..optimize.sampled import NoSampledDesign, sampled_optimum
+
+    base = load_system(config, overrides)
+    hsi = next(c for c in base.components.values() if c.builtin == "HSI")
+    trials = [(f"simulation.step = {base.step / f:g} ({f:g}x the rate)", [f"simulation.step={base.step / f!r}"])
+              for f in (2, 4, 10)]
+    trials += [(f"{hsi.key}.b_d = {float(hsi.value('b_d')) * f:g} N s/m (device damping x{f:g})",
+                [f"{hsi.key}.b_d={float(hsi.value('b_d')) * f!r}"]) for f in (2, 5, 10, 50)]
+    found = []
+    for text, extra in trials:
+        try:
+            sampled_optimum(cls, sides(load_system(config, list(overrides) + extra)), prepared, supply,
+                            settings["bounds"], settings["b_max"], margin)
+        except (NoSampledDesign, ValueError):
+            continue
+        found.append(text)
+    return found
+
+
+def _optimize_sampled(config, doc, system, settings, env_idx, prepared, out_dir: Path, overrides, apply_: bool,
+                      margin: float) -> None:
+    """``--certify sampled``: the smallest ``J`` of the design set that the sampled certificate
+    accepts (orchestrator.optimize.sampled); ``optimum.json``; with ``apply_`` a runnable copy."""
+    from ..analysis.certificate import CertificateError, NotLinear, sides
+    from ..optimize.sampled import NoSampledDesign, sampled_optimum
+
+    cls = settings["class"]
+    supply = (env_idx.delta, env_idx.eps)
+    try:
+        cut = sides(system)
+    except (CertificateError, NotLinear) as exc:
+        raise doc.error(f"the sampled certificate cannot cut this loop at its scattering blocks ({exc}).",
+                        "components", "use --certify continuous, or a loop of shipped linear components "
+                        "(one ScatteringLeft, a DelayChannel, one ScatteringRight).") from None
+    try:
+        best = sampled_optimum(cls, cut, prepared, supply, settings["bounds"], settings["b_max"], margin)
+    except NoSampledDesign as exc:
+        would = _what_would_pass(config, overrides, cls, settings, supply, prepared, margin)
+        fix = ("one of these passes: " + "; ".join(would)) if would else (
+            "no faster rate (to 10x) or device damping (to 50x) alone helps: try --class free or a "
+            "smaller --margin")
+        raise doc.error(f"{exc} (margin >= {margin:g}, {cut.delay_steps} steps round trip at "
+                        f"{1 / cut.h:g} Hz).", "optimize.class", fix) from None
+    c = best.certificate
+    result = {"config": str(config), **best.to_dict(), "margin_required": margin, "h": cut.h,
+              "delay_steps": cut.delay_steps, "supply": list(supply)}
+    _write_json(out_dir / "optimum.json", result)
+    extra = f", b = {best.parameters['b']:.6g} N s/m" if cls == "wave" else ""
+    click.echo(f"{cls} (sampled certificate): J = {best.J:.6g}{extra}, theta = {np.degrees(best.theta):.4f} deg; "
+               f"certified for every whole-step delay at {1 / cut.h:g} Hz, margin {c.margin:.4g} "
+               f"(tightest at {c.frequency / (2 * np.pi):.4g} Hz, |L| = {c.gain:.6f}) -> {out_dir / 'optimum.json'}")
+    click.echo(f"  M = {np.round(best.M, 6).tolist()}, B = {np.round(best.B, 6).tolist()}")
+    if apply_:
+        target = out_dir / f"{Path(config).stem}_optimized.toml"
+        apply_design(Path(config), overrides, best.B, best.theta, target, values=best.values)
+        click.echo(f"config with the optimum: {target}")
+
+
+def _sampled_analysis(system, M) -> dict:
+    """The sampled loop's IF-OFP indices (unit circle and discrete KYP LMI) and the sampled
+    certificate of ``M`` (docs/analysis.md section 9), or the reason it has none."""
+    from ..analysis.certificate import (CertificateError, NotLinear, certify, sampled_indices,
+                                        sampled_indices_lmi, sides)
+
+    try:
+        cut = sides(system)
+    except (CertificateError, NotLinear) as exc:
+        return {"reason": str(exc)}
+    indices = {}
+    for name, side, sign in (("operator", cut.operator, -1.0), ("remote", cut.remote, 1.0)):
+        exact = sampled_indices(side, sign)
+        entry = {"delta": exact.delta, "eps": exact.eps}
+        try:
+            lmi = sampled_indices_lmi(side, sign)
+            entry.update(delta_lmi=lmi.delta, eps_lmi=lmi.eps)
+        except (ValueError, ArithmeticError) as exc:  # a solver failure: the exact value stands
+            entry["lmi_error"] = str(exc)
+        indices[name] = entry
+    return {"rate": 1.0 / cut.h, "delay_steps": cut.delay_steps, "indices": indices,
+            "certificate": certify(M, cut).to_dict(),
+            "convention": "operator side: -G_l = the admittance f_m -> xdot_m; remote: G_r = f_e / xdot_s; "
+                          "supply u y - delta u^2 - eps y^2"}
