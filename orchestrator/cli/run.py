@@ -79,48 +79,20 @@ def run(config, out, overrides, engine, no_plots):
     _simulate_and_write(config, overrides, out, engine, not no_plots)
 
 
-def _designs(doc) -> tuple:
-    """The demo's two designs for the config's analysis case (``[environment_family]``,
-    ``[grid]``, ``[optimize]``): the best certified one (the certified family's optimum,
-    :meth:`orchestrator.case.Case.family_optimum`; it contains the eq. (4) optima at
-    ``c = delta_e``) and the paper's (the eq. (4) optimum of ``[optimize]``'s class, ``Case.optimum``),
-    each as ``(label, M, J, overrides)``, and the prepared cost of ``[grid]`` (for the config's own
-    ``M``)."""
-    from ..case import analysis_case
-    from ..optimize import design_overrides, design_values
-
-    case, _, prepared = analysis_case(doc)
-    paper = case.optimum()
-    best = case.family_optimum()
-    if paper.J < best.J:  # the family contains the eq. (4) designs: only to the search's tolerance
-        best = paper
-    out = []
-    for opt in (best, paper):
-        B = opt.B
-        if opt.cls == "family":
-            what = (f"certified family optimum at c = {opt.c:.4g}"
-                    + (f" (standard wave variables, b = {opt.beta:.4g} N s/m)" if opt.c == 0 and opt.beta
-                       else f" (wave variables of impedance {opt.beta:.4g} N s/m on Z_e - c)" if opt.beta
-                       else ""))
-        else:
-            what = f"eq. (4) optimum, {opt.cls}/{opt.bounds} B"
-        label = (f"{what}: B = [[{B[0, 0]:.4g}, {B[0, 1]:.4g}], [{B[1, 0]:.4g}, {B[1, 1]:.4g}]], "
-                 f"theta = {opt.theta_deg:.2f} deg, J = {opt.J:.6g}")
-        out.append((label, opt.M, opt.J, design_overrides(design_values(B, opt.theta))))
-    return out, prepared
-
-
 @click.command("demo")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=str(DEMO_OUT), show_default=True)
 @engine_option
 @user_errors
 def demo(out, engine):
-    """The eye-surgery loop (Section 6: 1 kHz, 10 ms each way): the best certified design beside
-    the paper's.
+    """The eye-surgery loop (Section 6: 1 kHz, 10 ms each way): the certified design beside the paper's.
 
-    Runs configs/eye_surgery.toml with the best certified M (the certified family's optimum,
-    orchestrator.optimize.family_optimum) and writes the results to OUT; co-simulates the
-    paper's design (the eq. (4) optimum of the config's [optimize] class) too, and prints, at the
+    On the physical device (hsi.scheme = "zoh", the shipped default) "certified" is the sampled
+    certificate (docs/analysis.md section 9): the sampled-certified optimum of the config's
+    [optimize] class; the paper's eq. (4) optimum is shown with its fate on that device, and the
+    most transparent sampled-certified design of any set beside them. On the idealised device
+    (trapezoid) it is the certified family's optimum. Prints each design's certificate and the
+    sampled loop's spectral radius (decay or growth time); runs the certified design and writes the
+    results to OUT; co-simulates the paper's design too, and prints, at the
     human's multisine frequencies, how close each displayed impedance is to the tissue's: Z_h
     estimated from the co-simulation's f_m and xdot_m, and eq. (7); the config's own M (standard
     wave variables, b = 10) from eq. (7); and the cost J of each on [grid].
@@ -130,24 +102,37 @@ def demo(out, engine):
     from ..analysis.cost import cost_from
     from ..analysis.environment import make_environment
     from ..analysis.impedance import displayed_impedance
-    from ..config import load_document
+    from ..showcase import designs
     from ..simulate import load, simulate
     from ..transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 
-    doc = load_document(EYE_CONFIG)
-    (best, paper), prepared = _designs(doc)
+    found, prepared, base = designs(EYE_CONFIG)
+    roles = {d.role: d for d in found}
+    run_design = roles.get("certified") or roles.get("best") or roles["paper"]
+    paper = roles["paper"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         config_M = scattering_matrix_of(load(EYE_CONFIG))
     config_J = float(cost_from(config_M, prepared))
-    click.echo("eye-surgery loop (1 kHz, 10 ms each way)")
-    click.echo(f"  best certified: {best[0]}")
-    click.echo(f"  the paper's:    {paper[0]}")
-    click.echo(f"  config's M:     standard wave variables, b = 10 N s/m, J = {config_J:.6g}")
-    result = _simulate_and_write(EYE_CONFIG, best[3], out, engine, True)
+    hsi = next(c for c in base.components.values() if c.builtin == "HSI")
+    device = ("the haptic device as built: force held by the DAC over the step (hsi.scheme = \"zoh\")"
+              if hsi.choice("scheme") == "zoh" else
+              "the idealised device (hsi.scheme = \"trapezoid\", implicit: no device has it)")
+    channel = base.components["channel"]
+    N = round((channel.value("T1") + channel.value("T2")) / base.step)
+    click.echo(f"eye-surgery loop ({1 / base.step:g} Hz, {channel.value('T1') * 1e3:g} ms each way), {device}")
+    names = {"certified": "certified:      ", "paper": "the paper's:    ", "best": "most transparent:"}
+    for d in found:
+        click.echo(f"  {names[d.role]} {d.label}")
+    click.echo(f"  config's M:      standard wave variables, b = 10 N s/m, J = {config_J:.6g}")
+    click.echo(f"stability on this loop, {N} steps round trip (the sampled loop's spectral radius rho, "
+               "drift modes set apart):")
+    for d in found:
+        click.echo(f"  {names[d.role]} {d.stability_text(base.step)}; {d.certificate_text()}")
+    result = _simulate_and_write(EYE_CONFIG, run_design.overrides, out, engine, True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        paper_run = simulate(load(EYE_CONFIG, paper[3]), engine=engine, build=False, progress=False)
+        paper_run = simulate(load(EYE_CONFIG, paper.overrides), engine=engine, build=False, progress=False)
     system = result.system
     env = system.components["environment"]
     w = np.array(multisine_frequencies(system.components["human"]))
@@ -162,7 +147,7 @@ def demo(out, engine):
     Zh_config = displayed_impedance(config_M, Ze, s, T)
     click.echo(f"displayed impedance Z_h vs the tissue's Z_e (co-simulation: least-squares fit of "
                f"f_m and xdot_m over t >= {settle:g} s; eq. 7: the paper's formula):")
-    click.echo("                               best certified M                 the paper's M (eq. 4)"
+    click.echo(f"                               {run_design.role + ' M':<33}the paper's M (eq. 4)"
                "            config's M")
     click.echo("  w [rad/s]  |Z_e| [N s/m]  |Z_h| cosim  |Z_h| eq.7  rel.err   |Z_h| cosim  |Z_h| eq.7"
                "  rel.err   |Z_h| eq.7  rel.err")
@@ -172,7 +157,7 @@ def demo(out, engine):
         click.echo(f"  {wk:9.3g}  {abs(Ze[k]):13.4g}  {abs(c1[k]):11.4g}  {abs(m1[k]):10.4g}  {rel(c1):7.3f}"
                    f"   {abs(c2[k]):11.4g}  {abs(m2[k]):10.4g}  {rel(c2):7.3f}"
                    f"   {abs(Zh_config[k]):10.4g}  {rel(Zh_config):7.3f}")
-    click.echo(f"  J on [grid]        {best[2]:>33.6g}  {paper[2]:>33.6g}  {config_J:>19.6g}")
-    click.echo(f"  rel.err = |Z_h - Z_e| / |Z_e| (0: perfectly transparent); the best certified M has "
-               f"J {best[2] / paper[2] - 1:+.2%} against the paper's, {best[2] / config_J - 1:+.2%} against "
+    click.echo(f"  J on [grid]        {run_design.J:>33.6g}  {paper.J:>33.6g}  {config_J:>19.6g}")
+    click.echo(f"  rel.err = |Z_h - Z_e| / |Z_e| (0: perfectly transparent); the {run_design.role} M has "
+               f"J {run_design.J / paper.J - 1:+.2%} against the paper's, {run_design.J / config_J - 1:+.2%} against "
                "the config's")
