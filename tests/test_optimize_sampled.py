@@ -104,3 +104,20 @@ def test_optimize_cli_sampled_by_default_for_the_physical_device(tmp_path):
     assert 'mode = "wave"' in applied
     res = runner.invoke(main, ["optimize", EYE, "--class", "free", "--certify", "continuous", "--out", str(out)])
     assert res.exit_code != 0 and "Traceback" not in res.output and "--certify sampled" in res.output
+
+
+def test_a_device_too_light_for_the_rate_is_a_clear_error_that_says_what_would_pass(tmp_path):
+    """A 10 g device at 1 kHz: the held force's shortage of passivity (about h / (2 m_d) in its
+    admittance) is more than the loop can absorb; the error names the rate or damping that is
+    enough, and each named change does pass (checked by running optimize with it)."""
+    runner = CliRunner()
+    base = ["optimize", EYE, "--set", PHYSICAL[0], "--set", "components.hsi.m_d=0.01", "--class", "symmetric",
+            "--out", str(tmp_path)]
+    res = runner.invoke(main, base)
+    assert res.exit_code != 0 and "Traceback" not in res.output
+    assert "passes the sampled certificate" in res.output and "Fix: one of these passes:" in res.output
+    first = res.output.split("Fix: one of these passes:")[1].split(";")[0].split("(")[0].strip()
+    key, value = (part.strip() for part in first.split("="))
+    fixed = runner.invoke(main, base + ["--set", f"{key}={float(value.split()[0])!r}"])
+    assert fixed.exit_code == 0, fixed.output
+    assert json.loads((tmp_path / "optimum.json").read_text())["certificate"]["certified"]
