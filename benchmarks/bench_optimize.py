@@ -10,6 +10,10 @@
 4. The certified family (``family_optimum``, both bounds) and the J-optimal wave impedance
    (``wave_optimum``) on the same case, and on the eye (configs/eye_surgery.toml: 5 members x
    1000 log-spaced frequencies) beside the class optimum there.
+5. Under the sampled certificate (``--certify sampled``), on the eye with the physical device
+   (force held by the DAC) at 1 kHz: every design set's sampled-certified optimum beside the
+   continuous-certified optimum of the same set, in one run (the loop cut at its scattering blocks
+   once, as the command does).
 """
 
 from __future__ import annotations
@@ -20,13 +24,17 @@ import time
 import numpy as np
 
 from orchestrator.analysis.cost import cost_from, prepare
+from orchestrator.analysis.dissipativity import family_indices
 from orchestrator.case import load_case
 from orchestrator.analysis.impedance import displayed_impedance
 from orchestrator.analysis.scattering import batch_matrices, supply_matrix
 from orchestrator.config import load_document
 from orchestrator.optimize import box, certified_optimum, family_optimum, swarm_optimum, wave_optimum
 from orchestrator.optimize.classes import _unpack
+from orchestrator.analysis.certificate import sides
+from orchestrator.optimize.sampled import SAMPLED_SETS, sampled_optimum
 from orchestrator.paths import CONFIGS_DIR
+from orchestrator.system import load_system
 
 CONFIG = CONFIGS_DIR / "section5.toml"
 EYE = CONFIGS_DIR / "eye_surgery.toml"
@@ -87,6 +95,30 @@ def main():
             extra = f", c = {result.c:.4g} ({result.location})" if hasattr(result, "c") else ""
             print(f"{name}: {label:35s} {t * 1e3:6.2f} ms (median of {repeat}), J = {result.J:.6g}, "
                   f"{result.evaluations} evaluations{extra}")
+
+    physical = ['components.hsi.scheme="zoh"']
+    case = load_case(load_document(EYE, physical))
+    prep = prepare(case.env, case.grid, case.T)
+    t0 = time.perf_counter()
+    cut = sides(load_system(EYE, physical))
+    print(f"eye, physical device: the loop cut at its scattering blocks in {(time.perf_counter() - t0) * 1e3:.1f} ms")
+    ind = family_indices(case.env.polys)
+    supply = (ind.delta, ind.eps)
+    continuous = {"diagonal": lambda: certified_optimum(case.env, case.T, "diagonal", "signed", 100.0, case.grid),
+                  "symmetric": lambda: certified_optimum(case.env, case.T, "symmetric", "signed", 100.0, case.grid),
+                  "full": lambda: certified_optimum(case.env, case.T, "full", "signed", 100.0, case.grid),
+                  "family": lambda: family_optimum(case.env, case.T, "signed", 100.0, case.grid),
+                  "wave": lambda: wave_optimum(case.env, case.T, case.grid)}
+    for cls in SAMPLED_SETS:
+        run = lambda: sampled_optimum(cls, cut, prep, supply, "signed", 100.0)  # noqa: E731
+        result = run()
+        t = timed(run, 3)
+        line = (f"eye sampled optimum {cls:9s}: {t:6.3f} s (median of 3), J = {result.J:.6g}, "
+                f"{result.evaluations} certificates, margin {result.certificate.margin:.3g}")
+        if cls in continuous:
+            t_c = timed(continuous[cls], 3)
+            line += f"; continuous-certified: {t_c * 1e3:6.1f} ms, J = {continuous[cls]().J:.6g}"
+        print(line)
 
 
 if __name__ == "__main__":

@@ -74,9 +74,15 @@ def _autocorrelation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def _leading(a: np.ndarray) -> np.ndarray:
+    """``a`` without its leading zeros (highest power first): ``np.trim_zeros(a, "f")``, faster."""
+    nonzero = np.flatnonzero(a)
+    return a[nonzero[0]:] if len(nonzero) else a[:0]
+
+
 def _real_roots(series: np.ndarray) -> np.ndarray:
     """The real roots in ``[-1, 1]`` of a Chebyshev series (colleague matrix eigenvalues)."""
-    series = np.trim_zeros(np.asarray(series, float), "b")
+    series = _leading(np.asarray(series, float)[::-1])[::-1]
     if len(series) < 2:
         return np.zeros(0)
     roots = cheb.chebroots(series)
@@ -222,7 +228,7 @@ def _side(system, name: str, cut: set, drive: tuple, measure: tuple) -> Side:
     A, B, C, D, hidden = minimal_realisation(loop.A, B, loop.C[[row]], D)
     if len(A):
         num, den = scipy.signal.ss2tf(A, B, C, D)
-        num = np.trim_zeros(np.atleast_1d(num[0]), "f")
+        num = _leading(np.atleast_1d(num[0]))
     else:
         num, den = np.atleast_1d(float(D[0, 0])), np.array([1.0])
     return Side(name=name, num=num if len(num) else np.zeros(1), den=np.asarray(den, float),
@@ -251,14 +257,14 @@ def sides(system) -> Sides:
     NotLinear
         When an instance of a side has no linear model (:mod:`orchestrator.analysis.sampled`).
     """
-    from ..system import scattering_pairs
     from .sampled import delay_steps
 
-    pairs = scattering_pairs(system.components, system.connections)
-    if len(pairs) != 1:
-        raise CertificateError(f"the certificate needs one ScatteringLeft/ScatteringRight pair, "
-                               f"found {len(pairs)}")
-    left, right = pairs[0]
+    lefts, rights = ([c for c in system.components.values() if c.builtin == kind]
+                     for kind in ("ScatteringLeft", "ScatteringRight"))
+    if len(lefts) != 1 or len(rights) != 1:
+        raise CertificateError(f"the certificate needs one ScatteringLeft and one ScatteringRight, "
+                               f"found {len(lefts)} and {len(rights)}")
+    left, right = lefts[0], rights[0]
     channel = [s[0] for t, s in system.sources.items() if t == (right.name, "u_r")]
     cut = {left.name, right.name, *channel}
     sources = system.sources
@@ -353,7 +359,7 @@ def certify(M, s: Sides) -> Certificate:
     for name, den in (("operator", dl), ("remote", dr)):
         if not np.any(den):
             return _refuse(f"S of the {name} side has no denominator (M makes it infinite)")
-        den = np.trim_zeros(den, "f")
+        den = _leading(den)
         roots = np.roots(den) if len(den) > 1 else np.zeros(0)
         if len(roots) and np.abs(roots).max() >= 1.0:
             return _refuse(f"the {name} side through M is unstable (a pole at |z| = "

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import polar
-from scipy.optimize import minimize_scalar
+from scipy.optimize import minimize, minimize_scalar
 
 from ..analysis.certificate import Certificate, Sides, certify
 from ..analysis.cost import cost_from
@@ -36,7 +36,9 @@ from .family import _arc, family_design, family_matrices
 SAMPLED_SETS = ("diagonal", "symmetric", "full", "family", "wave", "free")
 #: Scan points per arc of ``phi``; per axis of the free ``(phi, psi)`` scan; values of ``c``.
 N_SCAN = 400
-N_FREE = 120
+N_FREE = 80
+#: Evaluations of the free design's polish.
+N_POLISH = 300
 N_C = 11
 #: Frequencies of the ``|L|`` prefilter (a necessary condition; never used to accept).
 N_PREFILTER = 256
@@ -218,8 +220,8 @@ def _rows(phi, psi) -> np.ndarray:
 
 
 def _free(prep, sides: Sides, margin: float) -> SampledOptimum:
-    """Both row directions free: a scan of ``(phi, psi)`` walked in ``J`` order, then coordinate
-    refinements (``phi`` at fixed ``psi``, ``psi`` at fixed ``phi``, twice)."""
+    """Both row directions free: a scan of ``(phi, psi)`` walked in ``J`` order, then a
+    Nelder-Mead polish of ``J`` among the designs the certificate accepts (``+inf`` elsewhere)."""
     phi = np.linspace(0.0, np.pi, N_FREE, endpoint=False)
     psi = phi + np.pi / (2 * N_FREE)
     P, Q = (x.ravel() for x in np.meshgrid(phi, psi, indexing="ij"))
@@ -229,11 +231,20 @@ def _free(prep, sides: Sides, margin: float) -> SampledOptimum:
     i, cert, evaluations = _walk(Ms, J, sides, margin)
     if i is None:
         raise NoSampledDesign("no scattering matrix passes the sampled certificate")
-    a, b, step = float(P[i]), float(Q[i]), np.pi / N_FREE
-    for _ in range(2):
-        a, cert, n = _refine_1d(lambda x: _rows(x, b), a, (a - step, a + step), prep, sides, margin)
-        b, cert, m = _refine_1d(lambda x: _rows(a, x), b, (b - step, b + step), prep, sides, margin)
-        evaluations += n + m
+    evaluations += 1
+
+    def penalised(x):  # J where the certificate accepts with the margin, else +inf
+        nonlocal evaluations
+        M = _rows(x[0], x[1])
+        evaluations += 1
+        return float(cost_from(M, prep)) if _accepts(certify(M, sides), margin) else np.inf
+
+    step = np.pi / N_FREE
+    res = minimize(penalised, [P[i], Q[i]], method="Nelder-Mead",
+                   options={"initial_simplex": [[P[i], Q[i]], [P[i] + step, Q[i]], [P[i], Q[i] + step]],
+                            "xatol": 1e-10, "fatol": 1e-9 * float(J[i]), "maxfev": N_POLISH})
+    a, b = (float(v) for v in (res.x if np.isfinite(res.fun) and res.fun <= J[i] else (P[i], Q[i])))
+    cert = certify(_rows(a, b), sides)
     M = _rows(a, b)
     if np.linalg.det(M) < 0:  # a polar factor in SO(2): flip the second row (same directions)
         M = M * np.array([[1.0], [-1.0]])
