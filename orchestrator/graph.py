@@ -4,6 +4,8 @@ Nodes are output signals ``(instance, output)``; an edge ``a -> b`` says that ``
 input that output ``b`` depends on directly (the FMUs' ``ModelStructure``). Each strongly
 connected component with a cycle is an algebraic loop; :func:`tear` picks the few outputs
 whose values Newton's method iterates (:mod:`orchestrator.plan`).
+:func:`scattering_pairs` finds the scattering blocks that talk to each other (the system's check
+and the sampled certificate use it).
 """
 
 from __future__ import annotations
@@ -129,3 +131,19 @@ def tear(comp: list, edges: dict) -> list:
             outs = sum(1 for m in sub[n] if m in group)
             return ins * outs
         torn.append(max(loops[0], key=lambda n: (score(n), -comp.index(n))))
+
+
+def scattering_pairs(components: dict, connections: list) -> list:
+    """``(left, right)`` Components: each ScatteringLeft and a ScatteringRight it talks to
+    (connected directly or through one instance, the channel)."""
+    feeds = {}
+    for c in connections:
+        feeds.setdefault(c.source[0], set()).add(c.target[0])
+    pairs = []
+    for left in (c for c in components.values() if c.builtin == "ScatteringLeft"):
+        reach = set(feeds.get(left.name, ()))
+        for middle in list(reach):
+            reach |= feeds.get(middle, set())
+        pairs += [(left, components[n]) for n in sorted(reach)
+                  if components[n].builtin == "ScatteringRight"]
+    return pairs

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .config import ConfigError, Document, load_document
+from .graph import scattering_pairs
 from .paths import fmus_dir
 from .spec import component_names, load_spec, violation
 
@@ -481,22 +482,6 @@ def _record(doc: Document, components: dict, connections: list) -> list:
         if (inst, var) not in record:
             record.append((inst, var))
     return record
-
-
-def scattering_pairs(components: dict, connections: list) -> list:
-    """``(left, right)`` Components: each ScatteringLeft and a ScatteringRight it talks to
-    (connected directly or through one instance, the channel)."""
-    feeds = {}
-    for c in connections:
-        feeds.setdefault(c.source[0], set()).add(c.target[0])
-    pairs = []
-    for left in (c for c in components.values() if c.builtin == "ScatteringLeft"):
-        reach = set(feeds.get(left.name, ()))
-        for middle in list(reach):
-            reach |= feeds.get(middle, set())
-        pairs += [(left, components[n]) for n in sorted(reach)
-                  if components[n].builtin == "ScatteringRight"]
-    return pairs
 
 
 def _check_scattering_pairs(doc: Document, components: dict, connections: list):

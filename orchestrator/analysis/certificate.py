@@ -251,7 +251,7 @@ def sides(system) -> Sides:
     NotLinear
         When an instance of a side has no linear model (:mod:`orchestrator.analysis.sampled`).
     """
-    from ..system import scattering_pairs
+    from ..graph import scattering_pairs
     from .sampled import delay_steps
 
     pairs = scattering_pairs(system.components, system.connections)
