@@ -16,7 +16,9 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
 4. **applications**: :mod:`.case` (a config as an analysis case), :mod:`.validate`,
    :mod:`.ssp`, :mod:`.system_fmu` (a system as one FMU), :mod:`.study`, :mod:`.checks` (a
    config's ``[checks]``, ``telecosim check``), :mod:`.experiment` (the Section 6 experiment),
-   :mod:`.compare` (designs and baselines side by side, ``telecosim compare``).
+   :mod:`.compare` (designs and baselines side by side, ``telecosim compare``),
+   :mod:`.stability_map` (each design's spectral radius over delay, rate and device mass,
+   ``telecosim stability``).
 5. **commands**: :mod:`.cli` (``telecosim``).
 """
 
@@ -27,6 +29,6 @@ LAYERS = (
     ("paths", "config", "spec", "fmu", "graph"),
     ("build", "analysis", "optimize", "identify"),
     ("system", "plan", "master", "engine", "engines", "results", "simulate", "transparency"),
-    ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare"),
+    ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "stability_map"),
     ("cli", "__main__"),
 )
