@@ -305,9 +305,31 @@ def plot(path, design: DesignMap, title: str = ""):
             ax.plot([x[0]], [y[j]], "o" if c.certified else "x", color="k", ms=5, clip_on=False)
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("round-trip delay N (steps)")
+        ax.set_xlabel("round-trip delay N (steps); o certified, x refused")
         ax.set_ylabel("loop rate (Hz)" if plane.axis == "rate_hz" else "device mass m_d (kg)")
         fig.colorbar(mesh, ax=ax, label="growth ln(rho)/h (1/s); black: rho = 1")
     np.atleast_1d(axes)[0].set_title(title or design.label, fontsize=9)
     return _save(fig, path)
 
+
+
+def _where(failure: dict) -> str:
+    unit = "Hz" if failure["plane"] == "rate_hz" else "kg"
+    return (f"{failure['value']:g} {unit}: N >= {failure['first_delay_steps']} "
+            f"({failure['unstable_delays']}/{failure['delays']})")
+
+
+def table(result: StabilityMap) -> str:
+    """The console table: per design, the certificate at the config's rate and device (margin,
+    where tightest), the worst ``rho`` of the maps and where, and where it is unstable."""
+    lines = ["| design | certified | margin | tightest (Hz) | worst rho | at | unstable at (first N, count) |",
+             "|---|---|---|---|---|---|---|"]
+    for d in result.designs:
+        c, w = d.certificate, d.worst()
+        at = f"N = {w['delay_steps']}, " + (f"{w['rate_hz']:g} Hz" if w["plane"] == "rate_hz" else f"m_d = {w['m_d']:g} kg")
+        where = "; ".join(_where(f) for f in d.failures()) or "nowhere on the map"
+        lines.append(f"| {d.name} | {'yes' if c.certified else 'no'} | {c.margin:.4g} | "
+                     f"{c.frequency / (2 * math.pi):.4g} | {w['rho']:.7f} | {at} | {where} |")
+        if d.contradictions():
+            lines.append(f"| {d.name} | CERTIFIED BUT UNSTABLE: {d.contradictions()} |")
+    return "\n".join(lines)

@@ -24,6 +24,7 @@ COMMANDS = {
     "check": "check:check",
     "experiment": "experiment:experiment",
     "compare": "compare:compare",
+    "stability": "stability:stability",
     "export-ssp": "ssp:export_ssp_command",
     "import-ssp": "ssp:import_ssp_command",
     "export-fmu": "fmu:export_fmu_command",
