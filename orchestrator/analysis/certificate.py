@@ -257,14 +257,14 @@ def sides(system) -> Sides:
     NotLinear
         When an instance of a side has no linear model (:mod:`orchestrator.analysis.sampled`).
     """
+    from ..graph import scattering_pairs
     from .sampled import delay_steps
 
-    lefts, rights = ([c for c in system.components.values() if c.builtin == kind]
-                     for kind in ("ScatteringLeft", "ScatteringRight"))
-    if len(lefts) != 1 or len(rights) != 1:
-        raise CertificateError(f"the certificate needs one ScatteringLeft and one ScatteringRight, "
-                               f"found {len(lefts)} and {len(rights)}")
-    left, right = lefts[0], rights[0]
+    pairs = scattering_pairs(system.components, system.connections)
+    if len(pairs) != 1:
+        raise CertificateError(f"the certificate needs one ScatteringLeft/ScatteringRight pair, "
+                               f"found {len(pairs)}")
+    left, right = pairs[0]
     channel = [s[0] for t, s in system.sources.items() if t == (right.name, "u_r")]
     cut = {left.name, right.name, *channel}
     sources = system.sources
