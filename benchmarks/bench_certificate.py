@@ -28,7 +28,7 @@ import warnings
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from orchestrator.analysis.certificate import certify, reflections, sides
+from orchestrator.analysis.certificate import axis, certify, reflections, sides
 from orchestrator.analysis.scattering import rotation
 from orchestrator.case import analysis_case
 from orchestrator.config import load_document
@@ -63,8 +63,8 @@ def main() -> None:
 
         def dense():
             (nl, dl), (nr, dr) = reflections(M, cut)
-            z = np.exp(1j * w * cut.h)
-            return np.max(np.abs(np.polyval(nl, z) * np.polyval(nr, z) / (np.polyval(dl, z) * np.polyval(dr, z))))
+            v = axis(w, cut.h)  # the unit circle in the bilinear variable of the side models
+            return np.max(np.abs(np.polyval(nl, v) * np.polyval(nr, v) / (np.polyval(dl, v) * np.polyval(dr, v))))
 
         rows = [("sides (cut the loop, once per system)", timed(lambda: sides(system), args.repeat)),
                 ("certify (one M, every delay)", timed(lambda: certify(M, cut), args.repeat)),

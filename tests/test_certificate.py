@@ -17,7 +17,7 @@ from orchestrator.analysis.scattering import scattering_matrix, wave_variables, 
 from orchestrator.case import analysis_case
 from orchestrator.config import load_document
 from orchestrator.experiment.stability import long_run
-from orchestrator.optimize import design_overrides, design_values
+from orchestrator.optimize import design_assignments, design_overrides, design_values
 from orchestrator.stability_map import point, variant
 from orchestrator.system import system_from_document
 
@@ -174,7 +174,26 @@ def test_zoh_mass_has_delta_minus_h_over_2m(m, h):
     w = np.linspace(0.01, 0.99, 7) * math.pi / h
     Y = side_response(system, {"hsi"}, "hsi.f_h", "hsi.xdot_m", w)
     np.testing.assert_allclose(Y.real, -h / (2 * m), rtol=1e-9)
-    side = Side("operator", np.array([h / m]), np.array([1.0, -1.0]), np.zeros(0), h, ("hsi",))
+    side = Side.from_z("operator", np.array([h / m]), np.array([1.0, -1.0]), h, ("hsi",))
     idx = sampled_indices(side)
     assert idx.delta == pytest.approx(-h / (2 * m), rel=1e-9)
     assert idx.eps == pytest.approx(0.0, abs=1e-9)  # Re Y - delta = 0 on the whole circle
+
+
+@pytest.mark.parametrize("rate", [2500.0, 5000.0, 10000.0])
+def test_high_rates_keep_the_certificate_accurate(rate):
+    """At high rates the sides' poles crowd z = 1; in the bilinear form the certificate still
+    certifies the eye's family optimum (a channel-passive design that decays at every delay
+    checked), with its offset mode found at DC; the sampled loop agrees at short delays."""
+    h = 1.0 / rate
+    doc = load_document("configs/eye_surgery.toml", DEVICE)
+    case, _, _ = analysis_case(doc)
+    best = case.family_optimum()
+    sets = [f"{k}={v!r}" for k, v in design_assignments(design_values(best.B, best.theta)).items()]
+    for N in (1, 5, 20):
+        system = quiet(load_document("configs/eye_surgery.toml", [*DEVICE, *sets, f"simulation.step={h!r}",
+                                                                 f"components.channel.T1={(N // 2) * h!r}",
+                                                                 f"components.channel.T2={(N - N // 2) * h!r}"]))
+        c = certify(rotation(best.theta) @ best.B, sides(system))
+        assert c.certified and c.dc == "drift" and c.margin > 0, (rate, N, c.reason)
+        assert sampled_loop(system).spectral_radius() < 1.0

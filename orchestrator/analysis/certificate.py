@@ -18,10 +18,12 @@ This module certifies the sampled loop itself (docs/analysis.md, section 9, with
   offset mode (hand and tissue both stiff at DC) provided ``L'(1) < 0`` (then that root is simple
   and exactly at 1: a drift, set apart as in :meth:`SampledLoop.spectral_radius`).
 
-:func:`certify` decides this exactly: ``1 - |L|^2`` on the unit circle is a polynomial in
-``c = cos(wh)`` over ``|den|^2`` (Chebyshev coefficients from the autocorrelations), the DC root
-is divided out, and the polynomial's real roots in ``[-1, 1]`` (Chebyshev colleague matrix) are
-the only places where the inequality can fail: no frequency grid.
+:func:`certify` decides this exactly, in the bilinear variable ``w = (2/h) (z - 1)/(z + 1)``
+(the unit circle is the imaginary axis ``w = j nu``, ``nu = (2/h) tan(wh/2)``; poles near ``z = 1``
+become well separated, so the test holds its accuracy from 250 Hz to 10 kHz and beyond):
+``1 - |L|^2`` on the axis is a polynomial in ``x = nu^2`` over ``|den|^2``, the DC root is divided
+out, and the polynomial's positive real roots are the only places where the inequality can fail:
+no frequency grid.
 
 :func:`sampled_indices` and :func:`sampled_indices_lmi` give each side's IF-OFP indices at the loop
 rate, on the unit circle (exact, by the same polynomials) and by the discrete KYP LMI (cvxpy).
@@ -33,7 +35,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.polynomial.chebyshev as cheb
+import numpy.polynomial.polynomial as P
 import scipy.linalg
 import scipy.signal
 
@@ -42,11 +44,11 @@ from .sampled import NotLinear, sampled_loop
 
 #: Relative size below which a Krylov direction, a coefficient or a root's distance is rounding.
 RANK_TOLERANCE = 1e-10
-#: A real root of a Chebyshev polynomial: imaginary part below this (relative to 1).
+#: A real root: imaginary part below this, relative to its modulus.
 ROOT_TOLERANCE = 1e-7
-#: ``|L(1)|`` this close to 1 (relative) is the structural DC point (both ends stiff at DC).
-DC_TOLERANCE = 1e-8
-#: Hidden modes (uncontrollable or unobservable from the port) this close to 1 are drift modes.
+#: ``|L|`` this close to 1 at DC (relative) is the structural DC point (both ends stiff at DC).
+DC_TOLERANCE = 1e-7
+#: Hidden modes with ``|w|`` below this (relative to the side's scale) are drift modes (``z = 1``).
 DRIFT_TOLERANCE = 1e-7
 
 
@@ -54,25 +56,9 @@ class CertificateError(ValueError):
     """A system whose sides cannot be cut at the scattering blocks (the reason says why)."""
 
 
-# ---------------------------------------------------------------- polynomials on the unit circle
-
-def _autocorrelation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Chebyshev coefficients of ``Re(a(z) conj(b(z)))`` at ``z = e^{jw}`` as a series in
-    ``c = cos w`` (``a``, ``b``: polynomial coefficients, highest power first).
-
-    ``a(z) conj(b(z)) = sum_m r_m e^{jmw}`` with ``r_m = sum_k a_k b_{k-m}`` (ascending powers);
-    its real part is ``r_0 + sum_{m>0} (r_m + r_{-m}) cos(mw)`` and ``cos(mw) = T_m(c)``."""
-    a, b = np.asarray(a, float)[::-1], np.asarray(b, float)[::-1]  # ascending
-    full = np.correlate(a, b, "full")  # lags -(len(b)-1) .. len(a)-1
-    zero = len(b) - 1
-    n = max(len(a), len(b))
-    out = np.zeros(n)
-    for m in range(n):
-        plus = full[zero + m] if zero + m < len(full) else 0.0
-        minus = full[zero - m] if zero - m >= 0 else 0.0
-        out[m] = plus if m == 0 else plus + minus
-    return out
-
+# ---------------------------------------------------------------- polynomials on the imaginary axis
+# Polynomials in w are numpy arrays, highest power first (np.polyval); polynomials in x = nu^2 are
+# ascending (numpy.polynomial.polynomial).
 
 def _leading(a: np.ndarray) -> np.ndarray:
     """``a`` without its leading zeros (highest power first): ``np.trim_zeros(a, "f")``, faster."""
@@ -80,32 +66,90 @@ def _leading(a: np.ndarray) -> np.ndarray:
     return a[nonzero[0]:] if len(nonzero) else a[:0]
 
 
-def _real_roots(series: np.ndarray) -> np.ndarray:
-    """The real roots in ``[-1, 1]`` of a Chebyshev series (colleague matrix eigenvalues)."""
-    series = _leading(np.asarray(series, float)[::-1])[::-1]
-    if len(series) < 2:
+def _on_axis(a: np.ndarray, b: np.ndarray, x0: float) -> np.ndarray:
+    """``Re(a(j nu) conj(b(j nu)))`` as a polynomial in ``y = nu^2 / x0`` (ascending).
+
+    For real polynomials ``a(j nu) conj(b(j nu)) = c(j nu)`` with ``c(w) = a(w) b(-w)``; its real part
+    keeps the even powers: ``sum_m c_2m (-1)^m nu^2m``."""
+    b = np.asarray(b, float).copy()
+    b[len(b) - 2::-2] *= -1.0  # b(-w): odd powers change sign
+    c = np.polymul(a, b)[::-1]  # ascending in w
+    even = c[0::2] * (-1.0) ** np.arange(len(c[0::2]))
+    return even * x0 ** np.arange(len(even))
+
+
+def _positive_roots(poly: np.ndarray) -> np.ndarray:
+    """The real roots ``y > 0`` of a polynomial in ``y`` (ascending coefficients)."""
+    poly = _leading(np.asarray(poly, float)[::-1])[::-1]
+    if len(poly) < 2:
         return np.zeros(0)
-    roots = cheb.chebroots(series)
-    real = roots[np.abs(roots.imag) <= ROOT_TOLERANCE * np.maximum(1.0, np.abs(roots.real))].real
-    return np.sort(real[(real >= -1.0 - ROOT_TOLERANCE) & (real <= 1.0 + ROOT_TOLERANCE)].clip(-1, 1))
+    roots = P.polyroots(poly)
+    real = roots[np.abs(roots.imag) <= ROOT_TOLERANCE * np.maximum(np.abs(roots), 1e-300)].real
+    return np.sort(real[real > 0])
+
+
+def _at_infinity(num: np.ndarray, den: np.ndarray) -> float:
+    """``lim num(y) / den(y)`` as ``y -> infinity`` (``den`` positive for large ``y``)."""
+    num, den = (_leading(np.asarray(p, float)[::-1])[::-1] for p in (num, den))
+    if len(num) < len(den):
+        return 0.0
+    if len(num) > len(den):
+        return float(np.sign(num[-1]) * np.inf)
+    return float(num[-1] / den[-1])
 
 
 def _minimum(num: np.ndarray, den: np.ndarray) -> tuple:
-    """``(value, c)``: the minimum over ``[-1, 1]`` of ``num(c) / den(c)`` (Chebyshev series,
-    ``den > 0`` there) from its critical points and the ends: exact up to the roots' rounding."""
-    crit = cheb.chebsub(cheb.chebmul(cheb.chebder(num), den), cheb.chebmul(num, cheb.chebder(den)))
-    points = np.concatenate([[-1.0, 1.0], _real_roots(crit)])
+    """``(value, y)``: the minimum over ``y in [0, infinity]`` of ``num(y) / den(y)`` (ascending
+    polynomials, ``den > 0`` there) from its critical points, ``y = 0`` and the limit ``y -> inf``
+    (``y = inf`` then): exact up to the roots' rounding."""
+    crit = P.polysub(P.polymul(P.polyder(num), den), P.polymul(num, P.polyder(den)))
+    points = np.concatenate([[0.0], _positive_roots(crit)])
     with np.errstate(divide="ignore", invalid="ignore"):
-        values = cheb.chebval(points, num) / cheb.chebval(points, den)
+        values = P.polyval(points, num) / P.polyval(points, den)
     values = np.where(np.isfinite(values), values, np.inf)
+    limit = _at_infinity(num, den)
     i = int(np.argmin(values))
+    if limit < values[i]:
+        return limit, np.inf
     return float(values[i]), float(points[i])
 
 
-def _deflate(series: np.ndarray, at: float) -> np.ndarray:
-    """The Chebyshev series divided by ``(1 - c)`` (``at = 1``) or ``(1 + c)`` (``at = -1``)."""
-    quotient, _ = cheb.chebdiv(series, np.array([1.0, -at]))
-    return quotient
+def _scale(*polys) -> float:
+    """``x0``: the square of the geometric mean of the polynomials' nonzero root moduli in ``w``
+    (balances the coefficients of the polynomials in ``y = x / x0``)."""
+    mags = []
+    for p in polys:
+        p = _leading(np.asarray(p, float))
+        if len(p) > 1:
+            r = np.abs(np.roots(p))
+            mags.extend(r[r > 1e-12 * max(1.0, r.max())])
+    return float(np.exp(2 * np.mean(np.log(mags)))) if mags else 1.0
+
+
+def to_bilinear(A, B, C, D, h: float) -> tuple:
+    """``(A_w, B_w, C_w, D_w)`` with ``G(z) = C_w (w I - A_w)^-1 B_w + D_w`` at
+    ``w = (2/h) (z - 1)/(z + 1)`` (the inverse of Tustin's map; ``scipy.signal.cont2discrete``
+    with ``method="bilinear"`` maps back).
+
+    Raises
+    ------
+    CertificateError
+        When ``A`` has an eigenvalue at ``z = -1`` (a mode at half the loop rate).
+    """
+    A, B, C, D = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, C, D))
+    n = len(A)
+    if not n:
+        return A, B, C, D
+    I = np.eye(n)
+    try:
+        lu = scipy.linalg.lu_factor(I + A, check_finite=True)
+    except (ValueError, np.linalg.LinAlgError):
+        raise CertificateError("a mode at z = -1 (an undamped oscillation at half the loop rate)") from None
+    if np.min(np.abs(np.diag(lu[0]))) <= 1e-13 * max(1.0, np.linalg.norm(A)):
+        raise CertificateError("a mode at z = -1 (an undamped oscillation at half the loop rate)")
+    F = scipy.linalg.lu_solve(lu, A - I)          # (I + A)^-1 (A - I)
+    Bq = scipy.linalg.lu_solve(lu, B)             # (I + A)^-1 B
+    return (2.0 / h) * F, (2.0 / h) * Bq, C @ (I - F), D - C @ Bq
 
 
 # ---------------------------------------------------------------- the two sides
@@ -119,9 +163,10 @@ class Side:
     name : str
         ``"operator"`` (``G_l = xdot_m / f_m``) or ``"remote"`` (``G_r = f_e / xdot_s``).
     num, den : ndarray
-        ``G(z)``, polynomials in ``z`` (highest power first), from a minimal realisation.
+        ``G`` as polynomials in the bilinear variable ``w = (2/h) (z - 1)/(z + 1)`` (highest
+        power first), from a minimal realisation.
     hidden : ndarray
-        Eigenvalues of the modes the port cannot see or move (they stay whatever ``M`` is).
+        The modes the port cannot see or move, as values of ``w`` (they stay whatever ``M`` is).
     h : float
         The loop's step (s).
     instances : tuple of str
@@ -133,17 +178,43 @@ class Side:
     den: np.ndarray
     hidden: np.ndarray
     h: float
-    instances: tuple
+    instances: tuple = ()
 
-    def response(self, w) -> np.ndarray:
-        """``G(e^{jwh})`` at frequencies ``w`` (rad/s)."""
-        z = np.exp(1j * np.asarray(w, float) * self.h)
-        return np.polyval(self.num, z) / np.polyval(self.den, z)
+    @classmethod
+    def from_z(cls, name: str, num_z, den_z, h: float, instances: tuple = ()) -> "Side":
+        """A side from ``G(z) = num_z / den_z`` (polynomials in ``z``, highest power first)."""
+        A, B, C, D = scipy.signal.tf2ss(num_z, den_z)
+        num, den = _transfer(*to_bilinear(A, B, C, D, h))
+        return cls(name, num, den, np.zeros(0, complex), float(h), tuple(instances))
+
+    def at(self, w) -> np.ndarray:
+        """``G`` at values of the bilinear variable ``w``."""
+        return np.polyval(self.num, w) / np.polyval(self.den, w)
+
+    def response(self, omega) -> np.ndarray:
+        """``G(e^{j omega h})`` at frequencies ``omega`` (rad/s)."""
+        return self.at(axis(omega, self.h))
 
     def unstable_hidden(self) -> np.ndarray:
-        """Hidden modes on or outside the unit circle that are not drift modes (exactly 1)."""
-        drift = np.abs(self.hidden - 1.0) <= DRIFT_TOLERANCE
-        return self.hidden[(np.abs(self.hidden) >= 1.0 - RANK_TOLERANCE) & ~drift]
+        """Hidden modes on or outside the unit circle (``Re w >= 0``) that are not drift modes
+        (``w = 0``, i.e. ``z = 1``)."""
+        scale = max(1.0, float(np.max(np.abs(self.hidden), initial=0.0)))
+        drift = np.abs(self.hidden) <= DRIFT_TOLERANCE * scale
+        return self.hidden[(self.hidden.real >= -RANK_TOLERANCE * scale) & ~drift]
+
+
+def axis(omega, h: float) -> np.ndarray:
+    """The bilinear variable on the unit circle: ``w = j (2/h) tan(omega h / 2)``."""
+    return 1j * (2.0 / h) * np.tan(np.asarray(omega, float) * h / 2.0)
+
+
+def _transfer(A, B, C, D) -> tuple:
+    """``(num, den)`` of a SISO state-space model (highest power first)."""
+    if not len(A):
+        return np.atleast_1d(float(np.squeeze(D))), np.array([1.0])
+    num, den = scipy.signal.ss2tf(A, B, C, D)
+    num = _leading(np.atleast_1d(num[0]))
+    return (num if len(num) else np.zeros(1)), np.asarray(den, float)
 
 
 def _orthonormal_krylov(A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -225,14 +296,14 @@ def _side(system, name: str, cut: set, drive: tuple, measure: tuple) -> Side:
     row = loop.output_names.index(f"{measure[0]}.{measure[1]}")
     B = loop.B[:, columns].sum(axis=1, keepdims=True)
     D = loop.D[[row]][:, columns].sum(axis=1, keepdims=True)
-    A, B, C, D, hidden = minimal_realisation(loop.A, B, loop.C[[row]], D)
-    if len(A):
-        num, den = scipy.signal.ss2tf(A, B, C, D)
-        num = _leading(np.atleast_1d(num[0]))
-    else:
-        num, den = np.atleast_1d(float(D[0, 0])), np.array([1.0])
-    return Side(name=name, num=num if len(num) else np.zeros(1), den=np.asarray(den, float),
-                hidden=hidden, h=float(system.step), instances=tuple(sorted(instances)))
+    try:
+        bilinear = to_bilinear(loop.A, B, loop.C[[row]], D, float(system.step))
+    except CertificateError as exc:
+        raise CertificateError(f"the {name} side has {exc}") from None
+    A, B, C, D, hidden = minimal_realisation(*bilinear)
+    num, den = _transfer(A, B, C, D)
+    return Side(name=name, num=num, den=den, hidden=hidden, h=float(system.step),
+                instances=tuple(sorted(instances)))
 
 
 @dataclass(frozen=True)
@@ -333,6 +404,16 @@ def _refuse(reason: str, dc: str = "none", margin: float = -np.inf, w: float = f
     return Certificate(False, float(margin), float(w), float(gain), dc, reason)
 
 
+def _hurwitz_violation(den: np.ndarray) -> float:
+    """The largest real part of the roots of ``den`` in ``w`` relative to their size (``>= 0``:
+    a pole on or outside the unit circle), or ``-inf`` for a constant."""
+    den = _leading(den)
+    if len(den) < 2:
+        return -np.inf
+    roots = np.roots(den)
+    return float(np.max(roots.real / np.maximum(np.abs(roots), 1e-300)))
+
+
 def certify(M, s: Sides) -> Certificate:
     """Exact test: is the sampled loop with ``M`` stable for every whole-step delay?
 
@@ -353,50 +434,56 @@ def certify(M, s: Sides) -> Certificate:
     for side in (s.operator, s.remote):
         bad = side.unstable_hidden()
         if len(bad):
-            return _refuse(f"the {side.name} side has a mode the channel cannot reach at "
-                           f"|z| = {np.abs(bad).max():.9g}: unstable whatever M")
+            return _refuse(f"the {side.name} side has a mode the channel cannot reach on or outside "
+                           f"the unit circle (w = {bad[0]:.6g}): unstable whatever M")
     (nl, dl), (nr, dr) = reflections(M, s)
     for name, den in (("operator", dl), ("remote", dr)):
         if not np.any(den):
             return _refuse(f"S of the {name} side has no denominator (M makes it infinite)")
-        den = _leading(den)
-        roots = np.roots(den) if len(den) > 1 else np.zeros(0)
-        if len(roots) and np.abs(roots).max() >= 1.0:
-            return _refuse(f"the {name} side through M is unstable (a pole at |z| = "
-                           f"{np.abs(roots).max():.9g}): the loop fails for a long enough delay")
+        if _hurwitz_violation(den) >= -1e-12:
+            return _refuse(f"the {name} side through M is unstable (a pole of S on or outside the "
+                           "unit circle): the loop fails for a long enough delay")
     num, den = np.polymul(nl, nr), np.polymul(dl, dr)
-    scale = np.abs(den).max()
-    num, den = num / scale, den / scale
-    D2 = _autocorrelation(den, den)
-    p = cheb.chebsub(D2, _autocorrelation(num, num))
-    L1 = np.polyval(num, 1.0) / np.polyval(den, 1.0)
-    Lm1 = np.polyval(num, -1.0) / np.polyval(den, -1.0)
+    norm = np.abs(den).max()
+    num, den = num / norm, den / norm
+    x0 = _scale(den, num)
+    D2 = _on_axis(den, den, x0)
+    p = P.polysub(D2, _on_axis(num, num, x0))
+    h = s.h
+    L0 = float(num[-1] / den[-1])                 # w = 0: z = 1
+    L_inf = _at_infinity(P.polyadd(D2, -p), D2)   # |L|^2 at w -> infinity: z = -1
+    if abs(np.sqrt(max(L_inf, 0.0)) - 1.0) <= DC_TOLERANCE:
+        return _refuse("|L| = 1 at half the loop rate: an undamped oscillation at Nyquist for "
+                       "every other delay", margin=0.0, w=np.pi / h, gain=1.0)
     dc = "none"
-    if abs(abs(Lm1) - 1.0) <= DC_TOLERANCE:
-        return _refuse(f"|L| = 1 at half the loop rate (L = {Lm1:.9g}): an undamped oscillation "
-                       "at Nyquist for every other delay", margin=0.0, w=np.pi / s.h, gain=abs(Lm1))
-    if abs(abs(L1) - 1.0) <= DC_TOLERANCE:
-        if L1 < 0:
+    if abs(abs(L0) - 1.0) <= DC_TOLERANCE:
+        if L0 < 0:
             return _refuse("L(1) = -1: undamped at DC", margin=0.0, w=0.0, gain=1.0)
-        dnum, dden = np.polyder(num), np.polyder(den)
-        slope = (np.polyval(dnum, 1.0) * np.polyval(den, 1.0)
-                 - np.polyval(num, 1.0) * np.polyval(dden, 1.0)) / np.polyval(den, 1.0) ** 2
+        # dL/dz at z = 1 is (dL/dw at w = 0) / h: the same sign
+        slope = (num[-2] * den[-1] - num[-1] * den[-2]) / den[-1] ** 2 if len(num) > 1 else 0.0
         if not slope < 0:
-            return _refuse(f"L(1) = 1 with L'(1) = {slope:.6g} >= 0: the DC root is not a simple "
+            return _refuse(f"L(1) = 1 with L'(1) = {slope / h:.6g} >= 0: the DC root is not a simple "
                            "drift", margin=0.0, w=0.0, gain=1.0)
-        dc, p = "drift", _deflate(p, 1.0)
-    value, c = _minimum(p, D2)
-    w = float(np.arccos(np.clip(c, -1.0, 1.0)) / s.h)
-    gain = float(abs(np.polyval(num, np.exp(1j * w * s.h)) / np.polyval(den, np.exp(1j * w * s.h))))
-    crossings = _real_roots(p)
-    if dc == "drift":  # the deflated rounding leaves a root at 1 only when the tangency is double
-        crossings = crossings[crossings < 1.0 - 1e-6]
+        dc, p = "drift", p[1:]                     # p(0) = 0: divide by y
+    # the margin (1 - |L|^2) / (1 - cos wh) (drift) or 1 - |L|^2, as a ratio of polynomials in y:
+    # 1 - cos wh = 2 t^2 / (1 + t^2), t^2 = x h^2 / 4 = y x0 h^2 / 4
+    t2 = np.array([0.0, x0 * h * h / 4.0])
+    if dc == "drift":
+        value, y = _minimum(P.polymul(p, P.polyadd([1.0], t2)), D2 * (x0 * h * h / 2.0))
+    else:
+        value, y = _minimum(p, D2)
+    w = float(np.pi / h if np.isinf(y) else (2.0 / h) * np.arctan(np.sqrt(y * x0) * h / 2.0))
+    z = np.exp(1j * w * h)
+    wz = axis(w, h) if w < np.pi / h else None
+    gain = float(np.sqrt(max(L_inf, 0.0)) if wz is None else abs(np.polyval(num, wz) / np.polyval(den, wz)))
+    del z
+    crossings = _positive_roots(p)
     if len(crossings) or not value > 0:
-        where = crossings[0] if len(crossings) else c
-        wc = float(np.arccos(np.clip(where, -1.0, 1.0)) / s.h)
+        where = crossings[0] if len(crossings) else y
+        wc = float(np.pi / h if np.isinf(where) else (2.0 / h) * np.arctan(np.sqrt(where * x0) * h / 2.0))
         return _refuse(f"|L| reaches 1 at {wc / (2 * np.pi):.6g} Hz (|L| = {gain:.9g} where tightest): "
                        "some delay makes the loop unstable", dc=dc, margin=min(value, 0.0), w=w, gain=gain)
-    return Certificate(True, value, w, gain, dc, "")
+    return Certificate(True, float(value), w, gain, dc, "")
 
 
 # ---------------------------------------------------------------- IF-OFP indices at the loop rate
@@ -409,70 +496,51 @@ def sampled_indices(side: Side, sign: float = 1.0) -> Indices:
     """IF-OFP indices ``(delta, eps)`` of ``sign * G(z)`` on the unit circle, exactly.
 
     Lexicographic as :mod:`orchestrator.analysis.dissipativity`: ``delta = min Re G(e^{jwh})``,
-    then ``eps = min (Re G - delta) / |G|^2``. Both are minima of rational functions of
-    ``c = cos wh`` (critical points, no grid); a pole on the circle (a Tustin spring at DC) is
-    divided out where ``Re G`` stays finite.
+    then ``eps = min (Re G - delta) / |G|^2``. On the axis ``w = j nu`` both are ratios of
+    polynomials in ``nu^2``, minimised at their critical points (no grid); a pole at ``z = 1`` (a
+    Tustin spring), where ``Re G`` stays finite, is divided out.
     """
     num, den = _flip(side, sign)
-    scale = np.abs(den).max()
-    num, den = num / scale, den / scale
-    re, d2, n2 = (_autocorrelation(a, b) for a, b in ((num, den), (den, den), (num, num)))
+    norm = np.abs(den).max()
+    num, den = num / norm, den / norm
+    x0 = _scale(num, den)
+    re, d2, n2 = (_on_axis(a, b, x0) for a, b in ((num, den), (den, den), (num, num)))
     re_p, d2_p = re, d2
-    for at in (1.0, -1.0):  # a pole on the circle where Re G stays finite: divide both
-        while (abs(cheb.chebval(at, d2_p)) <= 1e-12 * np.abs(d2_p).max()
-               and abs(cheb.chebval(at, re_p)) <= 1e-9 * np.abs(re_p).max()):
-            d2_p, re_p = _deflate(d2_p, at), _deflate(re_p, at)
+    while len(d2_p) > 1 and abs(d2_p[0]) <= 1e-12 * np.abs(d2_p).max() and abs(re_p[0]) <= 1e-9 * np.abs(re_p).max():
+        d2_p, re_p = d2_p[1:], re_p[1:]           # a common factor y: the pole at w = 0
     delta, _ = _minimum(re_p, d2_p)
     # (Re G - delta) / |G|^2 = (re - delta d2) / n2: 0 where |G| is infinite (eps <= 0 there)
-    eps, _ = _minimum(cheb.chebsub(re, delta * d2), n2) if np.any(n2) else (0.0, 0.0)
+    eps, _ = _minimum(P.polysub(re, delta * d2), n2) if np.any(n2) else (0.0, 0.0)
     return Indices(delta=float(delta), eps=float(eps if abs(eps) > 1e-12 else 0.0))
 
 
-def sampled_indices_lmi(side: Side, sign: float = 1.0, solver: str = "CLARABEL") -> Indices:
-    """The same indices by the discrete KYP lemma (cvxpy): ``sign * G`` is dissipative with supply
-    ``u y - delta u^2 - eps y^2`` iff ``P >= 0`` exists with
-    ``[[A'PA - P, A'PB], [B'PA, B'PB]] - N' Pi N <= 0`` (``N`` maps ``[x; u]`` to ``[u; y]``).
-    Lexicographic: the largest ``delta`` at ``eps = 0``, then the largest ``eps``.
+def sampled_indices_lmi(side: Side, sign: float = 1.0) -> Indices:
+    """The same indices by the KYP lemma (cvxpy), in its bilinear form.
+
+    ``sign * G`` is dissipative with supply ``u y - delta u^2 - eps y^2`` on the unit circle iff
+    the discrete KYP LMI ``[[A'PA - P, A'PB], [B'PA, B'PB]] - N' Pi N <= 0`` (``N`` maps ``[x; u]``
+    to ``[u; y]``) has a solution ``P >= 0``; Tustin's map ``z = (1 + wh/2)/(1 - wh/2)`` carries
+    the unit circle onto the imaginary axis, and that LMI onto the continuous KYP LMI of the
+    bilinear model with the same ``P`` (up to a positive factor), so both are feasible for the same
+    ``(delta, eps)``. The continuous form is solved (:func:`orchestrator.analysis.dissipativity.ifofp_lmi`,
+    CLARABEL): written directly in ``z``, the LMI's entries ``A'PA - P`` cancel to ``O(h)`` near
+    ``z = 1`` and the solver failed on a Tustin spring at 1 kHz. Lexicographic: the largest ``delta``
+    at ``eps = 0``, then the largest ``eps``.
 
     Raises
     ------
     ValueError
-        When the LMI is infeasible for every ``delta``.
+        When the LMI is infeasible for every ``delta`` or the solver fails.
     """
     import cvxpy as cp
 
+    from .dissipativity import ifofp_lmi
+
     num, den = _flip(side, sign)
-    A, B, C, D = scipy.signal.tf2ss(num, den)
-    A, B, C = np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C)
-    D = float(np.squeeze(D))
-    n = len(A)
-    if n:
-        _, (sc, _) = scipy.linalg.matrix_balance(np.block([[A, B], [C, np.array([[D]])]]), permute=False,
-                                                 separate=True)
-        Ti, Tm = np.diag(1.0 / sc[:n]), np.diag(sc[:n])
-        A, B, C = Ti @ A @ Tm, Ti @ B, C @ Tm
-    gain = float(np.max(np.abs(side.response(np.linspace(0.0, np.pi / side.h, 64)[1:-1])))) or 1.0
-    Nu = np.hstack([np.zeros((1, n)), [[1.0]]])
-    Ny = np.hstack([C / gain, [[D / gain]]])
-
-    def solve(delta_fixed=None):
-        P = cp.Variable((n, n), symmetric=True)
-        var = cp.Variable()
-        delta, eps = (var, 0.0) if delta_fixed is None else (delta_fixed, var)
-        AB = np.hstack([A, B])
-        E = np.hstack([np.eye(n), np.zeros((n, 1))])
-        storage = AB.T @ P @ AB - E.T @ P @ E
-        supply = (-delta * (Nu.T @ Nu) + 0.5 * (Nu.T @ Ny + Ny.T @ Nu) - eps * (Ny.T @ Ny))
-        K = storage - supply
-        prob = cp.Problem(cp.Maximize(var), [(K + K.T) / 2 << 0, P >> 0])
-        prob.solve(solver=solver)
-        if prob.status not in ("optimal", "optimal_inaccurate"):
-            raise ValueError(f"discrete KYP LMI {prob.status}: the block is not IF-OFP")
-        return float(var.value)
-
-    delta = solve()  # in units of G / gain
-    eps = solve(delta - 1e-7 * max(1.0, abs(delta)))
-    return Indices(delta=float(delta * gain), eps=float(eps / gain))
+    try:
+        return ifofp_lmi(num, den)
+    except cp.error.SolverError as exc:
+        raise ValueError(f"KYP LMI: {exc}") from None
 
 
 __all__ = ["Certificate", "CertificateError", "NotLinear", "Side", "Sides", "certify", "minimal_realisation",
