@@ -53,6 +53,7 @@ UNITS = {
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
     "Hz": {"s": -1},
+    "1/m": {"m": -1},
     "1": {},
 }
 
@@ -79,6 +80,11 @@ class Variable:
     """Enumeration: ``(name, description)`` of each item, the values 1, 2, ... in order."""
     type_name: str = ""
     """Enumeration: the name of its ``SimpleType`` in the modelDescription.xml."""
+    depends_when: list = field(default_factory=list)
+    """Output: ``(when, depends)`` pairs, ``when`` a ``{parameter: item value}`` of Enumeration
+    parameters: where all of them hold, the output depends on ``depends`` only (a subset of
+    :attr:`depends`, which the modelDescription.xml declares for every setting); see
+    :func:`depends_for`."""
 
     def item_value(self, name: str) -> int:
         """The value of the item ``name`` (KeyError when it is not one)."""
@@ -209,7 +215,8 @@ def _parse_spec(path: Path) -> Spec:
             start=entry.get("start", {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}[vtype]),
             unit=unit, description=entry.get("description", ""),
             depends=list(entry.get("depends", [])), min=entry.get("min"),
-            max=entry.get("max"), min_exclusive=bool(entry.get("min_exclusive", False))))
+            max=entry.get("max"), min_exclusive=bool(entry.get("min_exclusive", False)),
+            depends_when=entry.get("depends_when", [])))
         _check_constraints(path, variables[-1])
     assign_value_references(variables)
     names = [v.name for v in variables]
@@ -226,7 +233,54 @@ def _parse_spec(path: Path) -> Spec:
         unknown = set(output.depends) - inputs
         if unknown:
             raise SpecError(f"{path}: output {output.name} depends on unknown inputs {sorted(unknown)}")
+        output.depends_when = _depends_rules(path, spec, output)
     return spec
+
+
+def _depends_rules(path: Path, spec: Spec, output: Variable) -> list:
+    """An output's ``depends_when = [{ when = { parameter = "item", ... }, depends = [...] }]``,
+    checked and as ``[(when, depends)]`` with the items' values."""
+    rules = output.depends_when
+    if not isinstance(rules, list):
+        raise SpecError(f"{path}: output {output.name}: depends_when must be a list of "
+                        "{ when = { parameter = \"item\" }, depends = [...] }")
+    checked = []
+    for rule in rules:
+        if (not isinstance(rule, dict) or set(rule) != {"when", "depends"}
+                or not isinstance(rule["when"], dict) or not rule["when"]
+                or not isinstance(rule["depends"], list)):
+            raise SpecError(f"{path}: output {output.name}: each depends_when entry is "
+                            "{ when = { parameter = \"item\" }, depends = [...] }")
+        when = {}
+        for name, item in rule["when"].items():
+            try:
+                parameter = spec.by_name(name)
+                if parameter.causality != "parameter" or parameter.type != ENUMERATION:
+                    raise KeyError(name)
+                when[name] = parameter.item_value(item)
+            except KeyError:
+                raise SpecError(f"{path}: output {output.name}: depends_when needs an item of an "
+                                f"Enumeration parameter, not {name} = {item!r}") from None
+        if not set(rule["depends"]) <= set(output.depends):
+            raise SpecError(f"{path}: output {output.name}: depends_when's depends must be a "
+                            f"subset of its depends {output.depends}")
+        checked.append((when, tuple(rule["depends"])))
+    return checked
+
+
+def depends_for(spec: Spec, output: Variable, values: dict) -> tuple:
+    """The inputs ``output`` of ``spec`` depends on directly at the parameter ``values``
+    (``{name: value}``, an Enumeration's as its item value; a missing one at its start): the
+    ``depends`` of the first rule of its ``depends_when`` that holds, else its ``depends``.
+
+    The ``modelDescription.xml`` can only declare the dependencies of every setting at once (FMI
+    2.0's ``ModelStructure`` is static): there an output declares :attr:`Variable.depends`, true
+    whatever the parameters. The orchestrator knows the parameters of each instance of a shipped
+    component and plans with the tighter set (:mod:`orchestrator.system`)."""
+    for when, depends in output.depends_when:
+        if all(values.get(name, spec.by_name(name).start) == value for name, value in when.items()):
+            return depends
+    return tuple(output.depends)
 
 
 def _check_constraints(path: Path, v: Variable) -> None:

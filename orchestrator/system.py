@@ -11,12 +11,12 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .config import ConfigError, Document, load_document
 from .paths import fmus_dir
-from .spec import component_names, load_spec, violation
+from .spec import component_names, depends_for, load_spec, violation
 
 SIMULATION_KEYS = ("start", "stop", "step", "method", "loop_tolerance", "loop_max_iterations",
                    "divergence_bound")
@@ -224,6 +224,19 @@ def _interface_from_spec(name: str) -> Interface:
     return Interface(spec.name, ports)
 
 
+def _instance_interface(interface: Interface, builtin: str, values: dict) -> Interface:
+    """A shipped component's interface with each output's direct dependencies at the instance's
+    parameter values (``depends_when`` of its spec, :func:`orchestrator.spec.depends_for`): e.g.
+    the HSI's motion outputs depend on no input in scheme zoh, which takes the operator side out
+    of the algebraic loop."""
+    spec = load_spec(builtin)
+    ports = dict(interface.ports)
+    for v in spec.of("output"):
+        if v.depends_when:
+            ports[v.name] = replace(ports[v.name], depends=depends_for(spec, v, values))
+    return Interface(interface.model, ports)
+
+
 def _interface_from_fmu(path: Path) -> Interface:
     from fmpy import read_model_description
 
@@ -353,6 +366,8 @@ def _components(doc: Document) -> dict:
                                 f"use one of its parameters: "
                                 f"{', '.join(p.name for p in interface.of('parameter'))}.")
             values[pname] = _check_value(doc, pkey, settable[pname], value, interface.model)
+        if builtin:
+            interface = _instance_interface(interface, builtin, values)
         components[name] = Component(name, body["fmu"], path, interface, values, builtin)
     return components
 
@@ -604,6 +619,11 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
             if kind.causality != "parameter":
                 raise doc.error(f"{i}.{v} is an {kind.causality}, not a parameter.", key,
                                 "expose parameters only (free inputs are the system's inputs).")
+            if v in _structural_parameters(components[i]):
+                raise doc.error(f"{i}.{v} decides which outputs of {i} depend directly on its "
+                                "inputs, so the algebraic loops the system FMU's plan solves: an "
+                                "importer cannot change it.", key,
+                                f"leave it out of [export] parameters and set it in [components.{i}].")
         if len({k.type for k in kinds}) > 1:
             raise doc.error(f"{', '.join(targets)} have different types.", key,
                             "group parameters of one type.")
@@ -629,6 +649,14 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
             raise doc.error(f"{name!r} names two variables of the system FMU.", "export",
                             "give each exposed parameter a name of its own.")
     return Export(inputs, outputs, parameters)
+
+
+def _structural_parameters(component) -> set:
+    """The parameters of a shipped component's ``depends_when`` rules (none for an FMU file)."""
+    if not component.builtin:
+        return set()
+    return {name for v in load_spec(component.builtin).of("output") for when, _ in v.depends_when
+            for name in when}
 
 
 def _lanes_carried(component, output: str, unit: str | None) -> tuple:

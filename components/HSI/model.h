@@ -1,7 +1,8 @@
-/* HSI: 1-DOF haptic device, m_d xddot_m = f_h - f_m - b_d xdot_m (see model.c). */
+/* HSI: 1-DOF haptic device, m_d xddot = f_h - f_act - b_d xdot (see model.c). */
 #include "lti_env.h"
+#include "sampled_device.h"
 typedef struct {
-    int zoh;     /* 1: exact integration with the forces held (scheme = zoh) */
-    double x, v; /* zoh: handle position and velocity at the current communication point */
-    LtiEnv trap; /* trapezoid: state [x, v] driven by the net force f_h - f_m */
+    int zoh;       /* 1: the physical device (scheme = zoh) */
+    Device device; /* zoh: the mass behind the DAC, its encoder and velocity estimate */
+    LtiEnv trap;   /* trapezoid: state [x, v] driven by the net force f_h - f_m */
 } ModelData;

@@ -14,7 +14,8 @@ import numpy as np
 from ..fmu import Fmu, slopes
 from .fmi import H, Outcome
 from .references import (ENVIRONMENTS, analytic_impedance, constant_delay, continuous_delta,
-                         discrete_min_real, hsi_reference, tdpa_reference, teleoperator_reference,
+                         discrete_min_real, hsi_reference, physical_slave_reference,
+                         sampled_device_reference, tdpa_reference, teleoperator_reference,
                          tustin_reference, wave_variables)
 
 FREQUENCIES = (0.1, 1.0, 10.0, 50.0, 100.0, 200.0)
@@ -251,23 +252,49 @@ def teleoperator_inputs(n: int, h: float, seed: int = 0) -> tuple[np.ndarray, np
     return xdot_cmd, f_env
 
 
-def check_teleoperator(path, h: float = H, n: int = 1500) -> Outcome:
-    """pd mode, scheme zoh against scipy lsim (zero- and first-order hold), scheme trapezoid
-    against scipy's bilinear discretisation, and the ideal mode's identities.
+#: The options of the physical device (scheme zoh) that the checks below cover, each with
+#: another sample period: the velocity estimates, the encoder and the DAC's saturation.
+SAMPLED_CASES = (
+    {},
+    {"velocity": "difference", "T_s": 5 * H},
+    {"velocity": "filtered", "f_c": 30.0},
+    {"velocity": "filtered", "f_c": 80.0, "T_s": 2 * H, "counts_per_metre": 2e4, "f_max": 0.4},
+    {"velocity": "difference", "counts_per_metre": 5e4, "f_max": 0.2},
+)
 
-    Tolerance 1e-9 relative to the signal range: both sides compute the same linear map
-    (matrix exponentials, resp. the bilinear transform), so only rounding separates them.
-    """
+
+def _worst(got: np.ndarray, ref: np.ndarray) -> float:
+    """Largest error of each column relative to its range (0 for a constant column)."""
+    return float(max(np.max(np.abs(g - r)) / (np.ptp(r) or 1.0) for g, r in zip(got.T, ref.T)))
+
+
+def _case_label(case: dict) -> str:
+    return ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
+                     for k, v in case.items()) or "ideal sensors"
+
+
+def check_teleoperator(path, h: float = H, n: int = 1500) -> Outcome:
+    """pd mode: scheme trapezoid against scipy's bilinear discretisation; scheme zoh (the physical
+    slave) against :func:`physical_slave_reference` (scipy's ZOH step of the mass, the sampled
+    PD law written out) for each option of :data:`SAMPLED_CASES`, the mass's force f_env given
+    its derivatives in the first (first-order hold: against lsim); the ideal mode's identities.
+
+    Tolerance 1e-9 relative to the signal range: both sides compute the same maps, only
+    rounding separates them (an encoder count flips only within rounding of a half count, which
+    random signals do not meet)."""
     xdot_cmd, f_env = teleoperator_inputs(n, h)
     pd = {"mode": "pd", "m_s": 0.5, "b_s": 1.5, "Kp": 4000.0, "Kd": 200.0}
     errors = {}
-    for hold, derivatives in (("zoh", False), ("foh", True), ("bilinear", False)):
-        scheme = "trapezoid" if hold == "bilinear" else "zoh"
-        got = teleoperator_run(path, {**pd, "scheme": scheme}, xdot_cmd, f_env, h, derivatives)
-        ref = teleoperator_reference(pd, xdot_cmd, f_env, h, hold)
-        errors[hold] = float(max(np.max(np.abs(got[:, i] - ref[:, i])) / np.ptp(ref[:, i])
-                                 for i in range(2)))
-        errors[hold + " f_e"] = float(np.max(np.abs(got[:, 2] - f_env)))
+    got = teleoperator_run(path, {**pd, "scheme": "trapezoid"}, xdot_cmd, f_env, h, False)
+    ref = teleoperator_reference(pd, xdot_cmd, f_env, h, "bilinear")
+    errors["trapezoid"] = _worst(got[:, :2], ref)
+    errors["trapezoid f_e"] = float(np.max(np.abs(got[:, 2] - f_env)))
+    for case in SAMPLED_CASES:
+        parameters = {**pd, "scheme": "zoh", **case}
+        got = teleoperator_run(path, parameters, xdot_cmd, f_env, h, False)
+        ref = physical_slave_reference(parameters, xdot_cmd, f_env, h)
+        errors[f"zoh ({_case_label(case)})"] = _worst(got[:, :2], np.column_stack([ref["x"], ref["v"]]))
+        errors[f"zoh ({_case_label(case)}) f_e"] = float(np.max(np.abs(got[:, 2] - f_env)))
     ideal = teleoperator_run(path, {"mode": "ideal"}, xdot_cmd, f_env, h, False)
     trapezoid = np.concatenate([[0.0], np.cumsum(0.5 * h * (xdot_cmd[1:] + xdot_cmd[:-1]))])
     errors["ideal"] = float(max(np.max(np.abs(ideal[:, 1] - xdot_cmd)),
@@ -278,16 +305,23 @@ def check_teleoperator(path, h: float = H, n: int = 1500) -> Outcome:
                    {"errors": errors})
 
 
-def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
-    """HSI m_d xddot = f_h - f_m - b_d xdot. scheme = zoh against scipy lsim, inputs held (no
-    derivatives) and linear (derivatives to the next samples): both integrate the same linear
-    system exactly. scheme = trapezoid (the default) against scipy's bilinear discretisation
-    from rest. Tolerance 1e-9 of the signal range."""
+def hsi_forces(n: int, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The hand's force and the displayed force to drive the HSI with, from rest."""
     rng = np.random.default_rng(21)
     t = np.arange(n) * h
     f_h = 0.8 * np.sin(2 * math.pi * 2.0 * t) + 0.1 * rng.standard_normal(n)
     f_m = 0.3 * np.cos(2 * math.pi * 5.0 * t) + 0.1 * rng.standard_normal(n)
     f_h[0] = f_m[0] = 0.0  # from rest, so the bilinear realisation and the FMU start alike
+    return f_h, f_m
+
+
+def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
+    """HSI m_d xddot = f_h - f_act - b_d xdot. scheme = zoh against scipy lsim, the forces held
+    (no derivatives) and f_h linear (derivatives of both forces to the next samples given: the
+    DAC holds f_m whatever its derivative): both integrate the same linear system exactly.
+    scheme = trapezoid (the default) against scipy's bilinear discretisation from rest.
+    Tolerance 1e-9 of the signal range."""
+    f_h, f_m = hsi_forces(n, h)
     m_d, b_d = 0.4, 3.0
     errors = {}
     with Fmu(path) as fmu:
@@ -295,13 +329,33 @@ def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
             scheme = "trapezoid" if hold == "trapezoid" else "zoh"
             inst = fmu.instance(parameters={"m_d": m_d, "b_d": b_d, "scheme": scheme})
             forces = {"f_h": f_h, "f_m": f_m}
-            got = inst.run(h, ["x_m", "xdot_m", "f_sensor"], forces,
+            got = inst.run(h, ["x_m", "xdot_m", "f_sensor", "x_handle", "xdot_handle"], forces,
                            {k: slopes(v, h) for k, v in forces.items()} if hold == "foh" else None)
             inst.close()
             ref = hsi_reference(m_d, b_d, np.column_stack([f_h, f_m]), h, hold)
-            errors[hold] = float(max(np.max(np.abs(got[:, i] - ref[:, i])) / np.ptp(ref[:, i])
-                                     for i in range(2)))
+            errors[hold] = max(_worst(got[:, :2], ref), _worst(got[:, 3:], ref))
             errors[hold + " f_sensor"] = float(np.max(np.abs(got[:, 2] - f_h)))
+    ok = all(e <= 1e-9 for e in errors.values())
+    return Outcome(ok, ", ".join(f"{k}: {v:.1e}" for k, v in errors.items()) + " (limit 1e-9)",
+                   {"errors": errors})
+
+
+def check_hsi_sampled(path, h: float = H, n: int = 1500) -> Outcome:
+    """The physical device (scheme zoh) with each option of :data:`SAMPLED_CASES` against
+    :func:`sampled_device_reference`: the measured x_m, xdot_m and the true x_handle,
+    xdot_handle. Tolerance 1e-9 of the signal range (as :func:`check_teleoperator`)."""
+    f_h, f_m = hsi_forces(n, h)
+    m_d, b_d, v0 = 0.4, 3.0, 0.05
+    errors = {}
+    with Fmu(path) as fmu:
+        for case in SAMPLED_CASES:
+            inst = fmu.instance(parameters={"m_d": m_d, "b_d": b_d, "v0": v0, "scheme": "zoh", **case})
+            got = inst.run(h, ["x_m", "xdot_m", "x_handle", "xdot_handle"], {"f_h": f_h, "f_m": f_m})
+            inst.close()
+            ref = sampled_device_reference(m_d, b_d, f_h, lambda k, x, v: f_m[k], h, sign=-1.0,
+                                           v0=v0, **case)
+            expected = np.column_stack([ref["x_meas"], ref["v_meas"], ref["x"], ref["v"]])
+            errors[_case_label(case)] = _worst(got, expected)
     ok = all(e <= 1e-9 for e in errors.values())
     return Outcome(ok, ", ".join(f"{k}: {v:.1e}" for k, v in errors.items()) + " (limit 1e-9)",
                    {"errors": errors})
@@ -451,9 +505,11 @@ def behaviour_checks(name: str, fmus: dict) -> list:
                 fmus["ScatteringLeft"], fmus["ScatteringRight"])))
         return checks
     if name == "Teleoperator":
-        return [("pd vs scipy (zoh, foh, bilinear), ideal", lambda: check_teleoperator(path))]
+        return [("pd vs scipy (bilinear; the physical slave's options), ideal",
+                 lambda: check_teleoperator(path))]
     if name == "HSI":
-        return [("vs scipy (zoh, foh, bilinear)", lambda: check_hsi(path))]
+        return [("vs scipy (zoh, foh, bilinear)", lambda: check_hsi(path)),
+                ("the physical device's options vs reference", lambda: check_hsi_sampled(path))]
     if name == "Human":
         return [("sine profile, impedance law", lambda: check_human(path))]
     if name == "DelayChannel":

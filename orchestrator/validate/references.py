@@ -3,7 +3,9 @@ and closed forms, never by the C code.
 
 The environment impedances come from :mod:`orchestrator.analysis.environment` (the same
 models the analysis uses); their discrete schemes are scipy's bilinear discretisation; the
-linear blocks (HSI, PD teleoperator) are scipy's ``lsim`` / ``cont2discrete``; the
+linear blocks (HSI, PD teleoperator) are scipy's ``lsim`` / ``cont2discrete``, their physical
+schemes (scheme zoh: the sampled sensors, the DAC) scipy's ZOH step of the mass with the
+sampling written out point by point (:func:`sampled_device_reference`); the
 TdpaChannel's observers and controllers are its documented equations written out point by point
 (:func:`tdpa_reference`), the channel's delivery at a constant delay in Python
 (:func:`constant_delay`).
@@ -137,9 +139,11 @@ def lsim_samples(a, b, c, u: np.ndarray, h: float, hold: str) -> np.ndarray:
 
 
 def teleoperator_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray, h: float,
-                           hold: str) -> np.ndarray:
-    """x_s, xdot_s of the pd teleoperator by scipy: ``hold`` "zoh" or "foh" (signal.lsim) or
-    "bilinear" (signal.cont2discrete + dlsim, from rest: the first inputs must be 0)."""
+                           hold: str = "bilinear") -> np.ndarray:
+    """x_s, xdot_s of the pd teleoperator, scheme trapezoid, by scipy's bilinear discretisation
+    (``signal.cont2discrete`` + ``dlsim``, from rest: the first inputs must be 0); ``hold``
+    "zoh" or "foh": ``signal.lsim`` of the continuous PD law (not a scheme of the FMU: the
+    physical slave is :func:`sampled_device_reference`)."""
     p = {**load_spec("Teleoperator").defaults(), **parameters}
     ms, kp, kd, bs = p["m_s"], p["Kp"], p["Kd"], p["b_s"]
     a = [[0, 1, 0], [-kp / ms, -(kd + bs) / ms, kp / ms], [0, 0, 0]]
@@ -155,13 +159,99 @@ def teleoperator_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.nda
 
 def hsi_reference(m_d: float, b_d: float, forces: np.ndarray, h: float, hold: str) -> np.ndarray:
     """x_m, xdot_m of ``m_d xddot = f_h - f_m - b_d xdot`` from rest for the force columns
-    (f_h, f_m): ``hold`` "zoh"/"foh" by scipy ``lsim``, "trapezoid" by scipy's bilinear
-    discretisation (``cont2discrete`` + ``dlsim``)."""
+    (f_h, f_m): ``hold`` "zoh" (both held) or "foh" (f_h linear between the samples, f_m held by
+    the DAC) by scipy ``lsim``, "trapezoid" by scipy's bilinear discretisation
+    (``cont2discrete`` + ``dlsim``)."""
     a, b = np.array([[0, 1], [0, -b_d / m_d]]), np.array([[0, 0], [1 / m_d, -1 / m_d]])
     if hold == "trapezoid":
         system = scipy.signal.cont2discrete((a, b, np.eye(2), np.zeros((2, 2))), h, "bilinear")
         return scipy.signal.dlsim(system, forces)[1]
+    if hold == "foh":  # the system is linear: the two forces' responses add
+        return (lsim_samples(a, b[:, :1], np.eye(2), forces[:, :1], h, "foh")
+                + lsim_samples(a, b[:, 1:], np.eye(2), forces[:, 1:], h, "zoh"))
     return lsim_samples(a, b, np.eye(2), forces, h, hold)
+
+
+def encoder_reading(x, counts_per_metre: float):
+    """The encoder's position: ``x`` rounded to the nearest count, halves away from zero
+    (``counts_per_metre`` 0: ``x`` itself)."""
+    if counts_per_metre == 0.0:
+        return x
+    counts = x * counts_per_metre
+    return np.sign(counts) * np.floor(np.abs(counts) + 0.5) / counts_per_metre
+
+
+def sampled_device_reference(m: float, b: float, external: np.ndarray, command, h: float, *,
+                             sign: float, T_s: float = 0.0, velocity: str = "sampled",
+                             f_c: float = 100.0, counts_per_metre: float = 0.0, f_max: float = 0.0,
+                             x0: float = 0.0, v0: float = 0.0) -> dict:
+    """The physical device of docs/components.md ("The sampled device") point by point.
+
+    ``m xddot = external + sign f_act - b xdot`` over each step by scipy's ZOH discretisation
+    (``cont2discrete``; ``external`` and ``f_act`` held). At the sample points ``k = 0, n, 2n, ..``
+    (``n = T_s / h``, 1 for ``T_s = 0``) the encoder reads :func:`encoder_reading`, the velocity
+    estimate is updated (period ``T = n h``; ``v_0`` = the true initial velocity) and the DAC
+    latches ``clip(command(k, x_meas, v_meas), -f_max, f_max)``.
+
+    Parameters
+    ----------
+    external : array, shape (N,)
+        The external force at each point (the HSI's ``f_h``, the slave's ``-f_env``).
+    command : callable
+        ``command(k, x_meas, v_meas)``: what the controller sends at sample point ``k``.
+    sign : float
+        The DAC force's sign on the mass (the HSI's ``-1``: ``f_m`` resists; the slave's ``+1``).
+
+    Returns
+    -------
+    dict of arrays (N,)
+        ``x``, ``v`` (the true motion), ``x_meas``, ``v_meas`` (the measurements at each point)
+        and ``f_act`` (the DAC's force over the step from each point).
+    """
+    n = round(T_s / h) if T_s > 0 else 1
+    T = n * h
+    alpha = 1.0 - math.exp(-2.0 * math.pi * f_c * T)
+    ad, bd, *_ = scipy.signal.cont2discrete((np.array([[0.0, 1.0], [0.0, -b / m]]),
+                                             np.array([[0.0], [1.0 / m]]), np.eye(2),
+                                             np.zeros((2, 1))), h, method="zoh")
+    state = np.array([x0, v0], dtype=float)
+    x_meas = v_meas = f_act = 0.0
+    out = {key: np.empty(len(external)) for key in ("x", "v", "x_meas", "v_meas", "f_act")}
+    for k, force in enumerate(external):
+        if k % n == 0:
+            reading = float(encoder_reading(state[0], counts_per_metre))
+            if velocity == "sampled" or k == 0:
+                estimate = state[1]
+            else:
+                rate = (reading - x_meas) / T
+                estimate = rate if velocity == "difference" else v_meas + alpha * (rate - v_meas)
+            x_meas, v_meas = reading, estimate
+            f_act = command(k, x_meas, v_meas)
+            if f_max > 0.0:
+                f_act = min(max(f_act, -f_max), f_max)
+        for key, value in zip(out, (state[0], state[1], x_meas, v_meas, f_act)):
+            out[key][k] = value
+        state = ad @ state + bd[:, 0] * (force + sign * f_act)
+    return out
+
+
+def physical_slave_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray,
+                             h: float) -> dict:
+    """The pd teleoperator, scheme zoh: :func:`sampled_device_reference` of the slave mass with
+    the PD law ``F_k = Kd (xdot_cmd_k - v_k) + Kp (x_cmd_k - x_k)`` at the samples and
+    ``x_cmd_{k+1} = x_cmd_k + T xdot_cmd_k`` (``T`` the sample period)."""
+    p = {**load_spec("Teleoperator").defaults(), **parameters}
+    T = p["T_s"] if p["T_s"] > 0 else h
+    x_cmd = [0.0]
+
+    def pd(k, x_meas, v_meas):
+        force = p["Kd"] * (xdot_cmd[k] - v_meas) + p["Kp"] * (x_cmd[0] - x_meas)
+        x_cmd[0] += T * xdot_cmd[k]
+        return force
+
+    return sampled_device_reference(p["m_s"], p["b_s"], -np.asarray(f_env, float), pd, h, sign=1.0,
+                                    T_s=p["T_s"], velocity=parameters.get("velocity", "sampled"), f_c=p["f_c"],
+                                    counts_per_metre=p["counts_per_metre"], f_max=p["f_max"])
 
 
 def constant_delay(T: float, h: float):
