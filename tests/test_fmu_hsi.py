@@ -63,18 +63,24 @@ def test_held_inputs_match_zoh(slave, m, b, h):
 
 @pytest.mark.parametrize("m, b, h", CASES)
 def test_input_derivatives_match_foh(slave, m, b, h):
-    """With the slopes of a piecewise-linear input given, the states are exact for it: scipy's
-    FOH discretisation and lsim (linear interpolation between samples) of the same input."""
+    """With the slopes of a piecewise-linear input given, the states are exact for it: f_h (the
+    hand, a continuous force) linear between samples, f_m held by the DAC whatever its slope.
+    The system is linear, so the reference adds scipy's FOH discretisation of f_h (and lsim,
+    linear interpolation between samples) to scipy's ZOH discretisation of f_m."""
     u = forces(2)
     slopes = np.diff(u, axis=0) / h
     states = run_hsi(slave, m, b, h, u, slopes)
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete(state_space(m, b), h, method="foh")
+    A, B, C, D = state_space(m, b)
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B[:, :1], C, D[:, :1]), h, method="foh")
     # scipy's FOH state is shifted by the input: xi_0 = x_0 - Cd^-1 Dd u_0 (Cd = I)
-    _, y_foh, _ = scipy.signal.dlsim((Ad, Bd, Cd, Dd, h), u, x0=np.array([X0, V0]) - Dd @ u[0])
-    assert_matches(states, y_foh)
+    _, hand, _ = scipy.signal.dlsim((Ad, Bd, Cd, Dd, h), u[:, :1],
+                                    x0=np.array([X0, V0]) - Dd @ u[0, :1])
+    Az, Bz, *_ = scipy.signal.cont2discrete((A, B[:, 1:], C, D[:, 1:]), h, method="zoh")
+    _, dac, _ = scipy.signal.dlsim((Az, Bz, np.eye(2), np.zeros((2, 1)), h), u[:, 1:])
+    assert_matches(states, hand + dac)
     t = h * np.arange(N + 1)
-    _, y_lsim, _ = scipy.signal.lsim(state_space(m, b), u, t, X0=[X0, V0], interp=True)
-    assert_matches(states, y_lsim)
+    _, y_lsim, _ = scipy.signal.lsim((A, B[:, :1], C, D[:, :1]), u[:, 0], t, X0=[X0, V0], interp=True)
+    assert_matches(states, y_lsim + dac)
 
 
 @pytest.mark.parametrize("m, b, h", CASES)
@@ -146,4 +152,151 @@ def test_state_restore_continues_bit_for_bit(slave):
     reference, restored, deserialised = replay_from_state(
         slave("HSI").initialize(m_d=0.3, b_d=1.0, v0=0.1), slave("HSI", "other").initialize(),
         point, 100, N)
+    assert np.array_equal(restored, reference) and np.array_equal(deserialised, reference)
+
+
+# ---------------------------------------------------------------- the physical device (zoh)
+
+M, B, H = 0.5, 2.0, 1e-3
+
+
+def run_device(slave, n, f_h, f_m, v0=V0, **options):
+    """(x_m, xdot_m, x_handle, xdot_handle) of scheme zoh with ``options`` at n points."""
+    hsi = slave("HSI").initialize(m_d=M, b_d=B, x0=X0, v0=v0, scheme="zoh", **options)
+    return hsi.run(H, ["x_m", "xdot_m", "x_handle", "xdot_handle"], {"f_h": f_h, "f_m": f_m})
+
+
+def held_motion(f_h, f_dac, v0=V0):
+    """The handle's true (x, v) at the points with both forces held over each step, by scipy's
+    ZOH discretisation (the DAC's force ``f_dac`` as it is held)."""
+    Ad, Bd, *_ = scipy.signal.cont2discrete(state_space(M, B), H, method="zoh")
+    _, y, _ = scipy.signal.dlsim((Ad, Bd, np.eye(2), np.zeros((2, 2)), H),
+                                 np.column_stack([f_h, f_dac]), x0=[X0, v0])
+    return y
+
+
+def test_difference_and_filter_against_numpy(slave):
+    """velocity = difference: xdot_m is np.diff of the measured position over h; filtered: that
+    difference through scipy.signal.lfilter of y_k = (1 - alpha) y_k-1 + alpha d_k with alpha =
+    1 - exp(-2 pi f_c h); at k = 0 both give the initial velocity v0. The true motion is the ZOH
+    response either way. Rounding only separates them: 1e-12 of the largest value (a difference
+    quotient loses |x|/(|dx|) ~ 1e3 of the position's relative rounding, still far below)."""
+    u = forces(11)[:N]
+    f_c = 40.0
+    truth = held_motion(u[:, 0], u[:, 1])
+    difference = run_device(slave, N, u[:, 0], u[:, 1], velocity="difference")
+    filtered = run_device(slave, N, u[:, 0], u[:, 1], velocity="filtered", f_c=f_c)
+    for got in (difference, filtered):
+        np.testing.assert_allclose(got[:, 2:], truth, rtol=0, atol=1e-12 * np.abs(truth).max())
+        np.testing.assert_allclose(got[:, 0], truth[:, 0], rtol=0, atol=1e-12 * abs(truth[:, 0]).max())
+    d = np.concatenate([[V0], np.diff(truth[:, 0]) / H])
+    scale = np.abs(d).max()
+    np.testing.assert_allclose(difference[:, 1], d, rtol=0, atol=1e-9 * scale)
+    alpha = 1.0 - np.exp(-2.0 * np.pi * f_c * H)
+    y, _ = scipy.signal.lfilter([alpha], [1.0, -(1.0 - alpha)], d[1:], zi=[(1.0 - alpha) * V0])
+    np.testing.assert_allclose(filtered[:, 1], np.concatenate([[V0], y]), rtol=0, atol=1e-9 * scale)
+
+
+def test_encoder_quantises_to_the_nearest_count(slave):
+    """counts_per_metre = 2e4 (50 um counts): x_m is x_handle rounded to the nearest count (half
+    away from zero), so |x_m - x_handle| <= 1/(2 cpm) and x_m cpm is a whole number; the motion
+    is not changed by reading it (velocity sampled: the true one)."""
+    cpm = 2e4
+    u = forces(12)[:N]
+    got = run_device(slave, N, u[:, 0], u[:, 1], counts_per_metre=cpm)
+    truth = held_motion(u[:, 0], u[:, 1])
+    np.testing.assert_allclose(got[:, 2:], truth, rtol=0, atol=1e-12 * np.abs(truth).max())
+    counts = got[:, 0] * cpm
+    assert np.max(np.abs(counts - np.round(counts))) < 1e-9
+    assert np.max(np.abs(got[:, 0] - got[:, 2])) <= 0.5 / cpm * (1 + 1e-9)
+    expected = np.sign(got[:, 2]) * np.floor(np.abs(got[:, 2]) * cpm + 0.5) / cpm
+    assert np.max(np.abs(got[:, 0] - expected)) < 1e-12 / cpm
+    assert len(np.unique(np.round(counts))) > 10  # the run crosses many counts
+    np.testing.assert_allclose(got[:, 1], got[:, 3], rtol=0, atol=1e-15)
+
+
+def test_dac_saturates_the_displayed_force(slave):
+    """f_max = 1 N with |f_m| up to ~10 N: the motion is the ZOH response to clip(f_m, -1, 1)."""
+    u = forces(13)[:N]
+    got = run_device(slave, N, u[:, 0], u[:, 1], f_max=1.0)
+    assert np.mean(np.abs(u[:, 1]) > 1.0) > 0.3  # the saturation acts often
+    truth = held_motion(u[:, 0], np.clip(u[:, 1], -1.0, 1.0))
+    np.testing.assert_allclose(got[:, 2:], truth, rtol=0, atol=1e-12 * np.abs(truth).max())
+    unclipped = held_motion(u[:, 0], u[:, 1])
+    assert np.max(np.abs(unclipped[:, 1] - truth[:, 1])) > 1e-3 * np.abs(truth[:, 1]).max()
+
+
+def test_sample_period_latches_and_holds(slave):
+    """T_s = 4 h, the FMU stepped at h: the DAC latches f_m at k = 0, 4, 8, ... only (the motion
+    is the ZOH response to f_m held over 4 steps), and x_m, xdot_m (difference over T_s) are
+    updated there only and held in between."""
+    n, T = 4, 4 * H
+    u = forces(14)[:N]
+    got = run_device(slave, N, u[:, 0], u[:, 1], velocity="difference", T_s=T)
+    latched = u[(np.arange(N) // n) * n, 1]
+    truth = held_motion(u[:, 0], latched)
+    np.testing.assert_allclose(got[:, 2:], truth, rtol=0, atol=1e-12 * np.abs(truth).max())
+    samples = np.arange(0, N, n)
+    held = (np.arange(N) // n) * n
+    np.testing.assert_allclose(got[:, 0], truth[held, 0], rtol=0, atol=1e-12 * abs(truth[:, 0]).max())
+    d = np.concatenate([[V0], np.diff(truth[samples, 0]) / T])
+    np.testing.assert_allclose(got[:, 1], d[np.arange(N) // n], rtol=0, atol=1e-9 * np.abs(d).max())
+
+
+def test_sample_period_of_one_step_is_every_point(slave):
+    """T_s = h gives what T_s = 0 gives at step h (the filter's period T = h both ways)."""
+    u = forces(15)[:200]
+    a = run_device(slave, 200, u[:, 0], u[:, 1], velocity="filtered", T_s=H)
+    b = run_device(slave, 200, u[:, 0], u[:, 1], velocity="filtered")
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+
+
+def test_a_step_passing_a_sample_instant_is_refused(slave):
+    """The DAC needs f_m at every sample instant: a step that would pass one is fmi2Error,
+    naming the instant and the fix; steps ending on it are fine."""
+    hsi = slave("HSI").initialize(scheme="zoh", T_s=1e-3)
+    hsi.step(0.5e-3)
+    hsi.step(0.5e-3)  # ends on the instant 1 ms
+    hsi.step(0.6e-3)
+    with pytest.raises(FMICallException):
+        hsi.step(0.6e-3)  # 1.6 ms -> 2.2 ms passes 2 ms
+    assert any("passes the sample instant" in m and "whole fraction of T_s" in m
+               for m in hsi.messages), hsi.messages
+
+
+@pytest.mark.parametrize("option", [dict(velocity="difference"), dict(counts_per_metre=1e4),
+                                    dict(f_max=1.0), dict(T_s=1e-3)])
+def test_trapezoid_refuses_the_physical_options(slave, option):
+    """scheme trapezoid is the idealised device: the sensor and DAC options are refused, naming
+    the parameter and the fix."""
+    hsi = slave("HSI")
+    with pytest.raises(FMICallException):
+        hsi.initialize(scheme="trapezoid", **option)
+    name = next(iter(option))
+    assert any(f"parameter {name} is set" in m and "scheme = zoh" in m for m in hsi.messages)
+
+
+def test_trapezoid_handle_outputs_are_the_motion(slave):
+    """In scheme trapezoid x_handle, xdot_handle are x_m, xdot_m (both the true motion)."""
+    u = forces(16)[:100]
+    hsi = slave("HSI").initialize(scheme="trapezoid")
+    got = hsi.run(1e-3, ["x_m", "xdot_m", "x_handle", "xdot_handle"], {"f_h": u[:, 0], "f_m": u[:, 1]})
+    assert np.array_equal(got[:, :2], got[:, 2:])
+
+
+def test_physical_device_restores_bit_for_bit(slave):
+    """The sensor, estimator and DAC memory is part of the FMU state."""
+    u = forces(17)
+    options = dict(scheme="zoh", velocity="filtered", f_c=50.0, counts_per_metre=1e5, f_max=2.0,
+                   T_s=3e-3)
+
+    def point(hsi, k):
+        hsi.set(f_h=u[k, 0], f_m=u[k, 1])
+        out = hsi.get("x_m", "xdot_m", "x_handle", "xdot_handle")
+        hsi.step(1e-3)
+        return out
+
+    reference, restored, deserialised = replay_from_state(
+        slave("HSI").initialize(**options), slave("HSI", "other").initialize(**options), point,
+        100, N)
     assert np.array_equal(restored, reference) and np.array_equal(deserialised, reference)

@@ -286,7 +286,7 @@ def check_teleoperator(path, h: float = H, n: int = 1500) -> Outcome:
     pd = {"mode": "pd", "m_s": 0.5, "b_s": 1.5, "Kp": 4000.0, "Kd": 200.0}
     errors = {}
     got = teleoperator_run(path, {**pd, "scheme": "trapezoid"}, xdot_cmd, f_env, h, False)
-    ref = teleoperator_reference(pd, xdot_cmd, f_env, h, "bilinear")
+    ref = teleoperator_reference(pd, xdot_cmd, f_env, h)
     errors["trapezoid"] = _worst(got[:, :2], ref)
     errors["trapezoid f_e"] = float(np.max(np.abs(got[:, 2] - f_env)))
     for case in SAMPLED_CASES:

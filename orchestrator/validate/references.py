@@ -138,23 +138,19 @@ def lsim_samples(a, b, c, u: np.ndarray, h: float, hold: str) -> np.ndarray:
     return np.asarray(y).reshape(len(u), -1)
 
 
-def teleoperator_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray, h: float,
-                           hold: str = "bilinear") -> np.ndarray:
+def teleoperator_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.ndarray,
+                           h: float) -> np.ndarray:
     """x_s, xdot_s of the pd teleoperator, scheme trapezoid, by scipy's bilinear discretisation
-    (``signal.cont2discrete`` + ``dlsim``, from rest: the first inputs must be 0); ``hold``
-    "zoh" or "foh": ``signal.lsim`` of the continuous PD law (not a scheme of the FMU: the
-    physical slave is :func:`sampled_device_reference`)."""
+    (``signal.cont2discrete`` + ``dlsim``, from rest: the first inputs must be 0). The physical
+    slave (scheme zoh) is :func:`physical_slave_reference`."""
     p = {**load_spec("Teleoperator").defaults(), **parameters}
     ms, kp, kd, bs = p["m_s"], p["Kp"], p["Kd"], p["b_s"]
     a = [[0, 1, 0], [-kp / ms, -(kd + bs) / ms, kp / ms], [0, 0, 0]]
     b = [[0, 0], [kd / ms, -1 / ms], [1, 0]]
     c = [[1, 0, 0], [0, 1, 0]]
-    inputs = np.column_stack([xdot_cmd, f_env])
-    if hold == "bilinear":
-        system = scipy.signal.cont2discrete((np.array(a, float), np.array(b, float),
-                                             np.array(c, float), np.zeros((2, 2))), h, "bilinear")
-        return scipy.signal.dlsim(system, inputs)[1]
-    return lsim_samples(a, b, c, inputs, h, hold)
+    system = scipy.signal.cont2discrete((np.array(a, float), np.array(b, float),
+                                         np.array(c, float), np.zeros((2, 2))), h, "bilinear")
+    return scipy.signal.dlsim(system, np.column_stack([xdot_cmd, f_env]))[1]
 
 
 def hsi_reference(m_d: float, b_d: float, forces: np.ndarray, h: float, hold: str) -> np.ndarray:
@@ -249,8 +245,9 @@ def physical_slave_reference(parameters: dict, xdot_cmd: np.ndarray, f_env: np.n
         x_cmd[0] += T * xdot_cmd[k]
         return force
 
-    return sampled_device_reference(p["m_s"], p["b_s"], -np.asarray(f_env, float), pd, h, sign=1.0,
-                                    T_s=p["T_s"], velocity=parameters.get("velocity", "sampled"), f_c=p["f_c"],
+    return sampled_device_reference(p["m_s"], p["b_s"], -np.asarray(f_env, float), pd, h,
+                                    sign=1.0, T_s=p["T_s"],
+                                    velocity=parameters.get("velocity", "sampled"), f_c=p["f_c"],
                                     counts_per_metre=p["counts_per_metre"], f_max=p["f_max"])
 
 
