@@ -37,6 +37,20 @@ STARTUP = ["components.channel.T1=0.0104",           # fractional: 10.4 steps
            f"components.human.frequency={W_HUMAN}"]
 
 
+# eye_surgery.toml with the hand wired to the handle's true motion (the physical device's x_m,
+# xdot_m are the measured signals the controller uses)
+HANDLE = ("connections=[" + ", ".join(f'"{c}"' for c in [
+    "human.f_h -> hsi.f_h", "hsi.x_handle -> human.x_m", "hsi.xdot_handle -> human.xdot_m",
+    "hsi.xdot_m -> scattering_l.xdot_m", "scattering_l.f_m -> hsi.f_m",
+    "scattering_l.u_l -> channel.u_l", "channel.v_l -> scattering_l.v_l",
+    "channel.u_r -> scattering_r.u_r", "scattering_r.v_r -> channel.v_r",
+    "scattering_r.xdot_s -> teleoperator.xdot_cmd", "teleoperator.f_e -> scattering_r.f_e",
+    "teleoperator.xdot_s -> environment.xdot_s", "environment.f_e -> teleoperator.f_env"]) + "]")
+PHYSICAL_HSI = {velocity: ["simulation.stop=0.3", 'components.hsi.scheme="zoh"', HANDLE,
+                           f'components.hsi.velocity="{velocity}"', "components.hsi.v0=0.01"]
+                for velocity in ("sampled", "difference", "filtered")}
+
+
 def table1_printed():
     """Overrides for Table 1's B with the paper's printed theta = 44.50 deg."""
     values = {**TABLE1, "theta": math.radians(44.50)}
@@ -74,8 +88,13 @@ def startup_inputs(result):
     ("configs/eye_surgery.toml", ["simulation.stop=0.3", *STARTUP], startup_inputs),
     ("configs/eye_surgery.toml", ["simulation.stop=0.3", 'simulation.method="jacobi"', *STARTUP],
      startup_inputs),
+    *[("configs/eye_surgery.toml", overrides, None) for overrides in PHYSICAL_HSI.values()],
+    ("configs/variants/eye_pd.toml", [*PHYSICAL_HSI["difference"], 'components.teleoperator.scheme="zoh"',
+                                      'components.teleoperator.velocity="filtered"',
+                                      "components.teleoperator.f_c=60.0"], None),
 ], ids=["eye", "section5", "msd", "section5_wave", "section5_pd", "eye_pd", "eye_pd_zoh",
-        "eye_jacobi", "eye_scaled", "eye_startup", "eye_startup_jacobi"])
+        "eye_jacobi", "eye_scaled", "eye_startup", "eye_startup_jacobi",
+        *(f"eye_hsi_zoh_{velocity}" for velocity in PHYSICAL_HSI), "eye_pd_physical_estimates"])
 def test_simulate_reproduces_the_cosimulation(config, overrides, more):
     loop = loop_of(config, overrides)
     record = ",".join(f'"{name}"' for name in loop.output_names)
@@ -218,3 +237,75 @@ def test_displayed_impedance_is_eq7_of_the_discrete_environment():
     Ze = make_environment("EyeTissue", eye).response(1j * w[low])[0]
     continuous = displayed_impedance(M, Ze, 1j * w[low], T)
     assert np.all(np.abs(Zh[low] / continuous - 1) <= (w[low] * loop.h) ** 2 / 6)
+
+
+# ---------------------------------------------------------------- the physical device
+
+def component(fmu_name: str, **values):
+    """One instance (a system of it alone) with ``values``, for :func:`block`."""
+    from orchestrator.simulate import load
+
+    config = {"simulation": {"stop": 0.01, "step": 0.001},
+              "components": {"x": {"fmu": fmu_name, **values}}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # every input is unconnected
+        return load(config).components["x"]
+
+
+@pytest.mark.parametrize("fmu_name, values", [
+    ("HSI", dict(scheme="zoh", velocity="difference", T_s=0.003, v0=0.02)),
+    ("HSI", dict(scheme="zoh", velocity="filtered", f_c=40.0, x0=0.001)),
+    ("HSI", dict(scheme="zoh", velocity="filtered", f_c=25.0, T_s=0.002)),
+    ("HSI", dict(scheme="zoh", T_s=0.004)),
+    ("Teleoperator", dict(mode="pd", scheme="zoh", velocity="filtered", f_c=50.0, T_s=0.002)),
+    ("Teleoperator", dict(mode="pd", scheme="zoh", velocity="difference", b_s=1.0)),
+    ("Teleoperator", dict(mode="pd", scheme="zoh", T_s=0.003)),
+], ids=["hsi_difference_3", "hsi_filtered", "hsi_filtered_2", "hsi_sampled_4", "pd_filtered_2",
+        "pd_difference", "pd_sampled_3"])
+def test_device_blocks_reproduce_the_fmu(fmu, fmu_name, values):
+    """The block's maps (periodic in k when T_s is several steps) run on random inputs give the
+    FMU's outputs point by point. Both compute the same linear maps (scipy's expm against the
+    FMU's phi functions): 1e-9 of each output's range."""
+    from orchestrator.analysis.sampled import block
+    from orchestrator.fmu import Fmu
+
+    h, n = 0.001, 600
+    comp = component(fmu_name, **values)
+    b = block(comp, h)
+    expected_period = max(1, round(values.get("T_s", 0.0) / h))
+    assert b.period == expected_period
+    rng = np.random.default_rng(7)
+    u = rng.normal(scale=[1.0, 0.5] if fmu_name == "HSI" else [0.02, 0.5], size=(n, len(b.inputs)))
+    with Fmu(fmu(fmu_name)) as archive:
+        inst = archive.instance(parameters=values)
+        got = inst.run(h, list(b.outputs), {name: u[:, j] for j, name in enumerate(b.inputs)})
+        inst.close()
+    s, model = b.initial.copy(), np.empty_like(got)
+    for k in range(n):
+        m = b.maps(k)
+        model[k] = m.C @ s + m.D @ u[k]
+        s = m.A @ s + m.B @ u[k]
+    for j, name in enumerate(b.outputs):
+        scale = np.ptp(got[:, j]) or 1.0
+        assert np.max(np.abs(model[:, j] - got[:, j])) <= 1e-9 * scale, name
+    for k in range(len(b.startup), len(b.startup) + 2 * b.period):  # periodic in k alone
+        assert b.maps(k) is b.maps(k + b.period)
+
+
+@pytest.mark.parametrize("overrides, why", [
+    (['components.hsi.scheme="zoh"', "components.hsi.counts_per_metre=1e4"], "quantise"),
+    (['components.hsi.scheme="zoh"', "components.hsi.f_max=1.0"], "saturates"),
+    (['components.hsi.velocity="difference"'], "FMU refuses it"),
+    (['components.hsi.scheme="zoh"', "components.hsi.T_s=0.0025"], "not a whole number"),
+    (['components.hsi.scheme="zoh"', "components.hsi.T_s=0.003"], "samples every 3"),
+    (['components.teleoperator.T_s=0.002'], "FMU refuses it"),
+    (['components.teleoperator.mode="pd"', 'components.teleoperator.scheme="zoh"',
+      "components.teleoperator.f_max=2.0"], "saturates"),
+])
+def test_the_device_options_that_are_not_linear_time_invariant_are_refused(overrides, why):
+    """The encoder's resolution and the DAC's saturation are not linear; T_s of several steps
+    makes the loop periodic (the blocks model it, sampled_loop does not compose it); options the
+    FMU refuses are refused; each names the instance."""
+    with pytest.raises(NotLinear, match=why) as error:
+        loop_of("configs/eye_surgery.toml", overrides)
+    assert error.value.instance == overrides[-1].split(".")[1]

@@ -273,7 +273,7 @@ def test_trapezoid_refuses_the_physical_options(slave, option):
     with pytest.raises(FMICallException):
         hsi.initialize(scheme="trapezoid", **option)
     name = next(iter(option))
-    assert any(f"parameter {name} is set" in m and "scheme = zoh" in m for m in hsi.messages)
+    assert any(f"so {name} must keep its default" in m and "scheme = zoh" in m for m in hsi.messages)
 
 
 def test_trapezoid_handle_outputs_are_the_motion(slave):

@@ -132,7 +132,7 @@ def test_the_physical_options_need_pd_zoh(fmu, parameters, name):
     """The sensor and DAC options belong to the physical slave: elsewhere a clear refusal."""
     failed, messages = fmi.bad_parameter_result(fmu("Teleoperator"), parameters)
     assert failed
-    assert any(f"parameter {name} is set" in m and "scheme = zoh" in m for m in messages), messages
+    assert any(f"so {name} must keep its default" in m and "scheme = zoh" in m for m in messages), messages
 
 
 def test_bad_parameters(fmu):

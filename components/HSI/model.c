@@ -22,13 +22,13 @@ int model_setup(Component *c) {
     const char *option;
     if (!(check_positive(c, "m_d", R(m_d)) & check_nonneg(c, "b_d", R(b_d)))) return 1;
     c->m.zoh = I(scheme) == SCHEME_ZOH;
+    if (device_setup(c, &c->m.device, R(m_d), R(b_d), R(x0), R(v0)) != 0) return 1;
     if (!c->m.zoh && device_options_set(c, &option)) {
-        log_error(c, "parameter %s is set, but scheme = trapezoid is the idealised device (the true "
-                  "motion at every point, no DAC): set scheme = zoh for the sampled sensors and DAC",
+        log_error(c, "scheme = trapezoid is the idealised device (the true motion at every point, no "
+                  "DAC), so %s must keep its default: set scheme = zoh for the sampled sensors and DAC",
                   option);
         return 1;
     }
-    if (device_setup(c, &c->m.device, R(m_d), R(b_d), R(x0), R(v0)) != 0) return 1;
     lti_init(e, 2, 1); /* x' = v, v' = (u - b_d v)/m_d */
     e->A[0][1] = 1.0;
     e->A[1][1] = -R(b_d) / R(m_d);

@@ -34,16 +34,14 @@ int model_setup(Component *c) {
     } else {
         ok &= check_nonneg(c, "m_s", R(m_s));
     }
-    if (!ok) return 1;
+    if (!ok || device_setup(c, &m->device, R(m_s), R(b_s), 0.0, 0.0) != 0) return 1;
     if (!(m->pd && m->zoh) && device_options_set(c, &option)) {
-        log_error(c, "parameter %s is set, but it belongs to the physical slave: set mode = pd and "
-                  "scheme = zoh (mode ideal and scheme trapezoid have no sampled sensors or DAC)",
-                  option);
+        log_error(c, "mode ideal and scheme trapezoid have no sampled sensors or DAC, so %s must keep "
+                  "its default: set mode = pd and scheme = zoh (the physical slave)", option);
         return 1;
     }
     lti_init(&m->track, 0, 1);
-    if (m->pd && m->zoh) return device_setup(c, &m->device, R(m_s), R(b_s), 0.0, 0.0);
-    if (m->pd) { /* x_s' = xdot_s, m_s xdot_s' = ..., x_cmd' = xdot_cmd */
+    if (m->pd && !m->zoh) { /* x_s' = xdot_s, m_s xdot_s' = ..., x_cmd' = xdot_cmd */
         LtiEnv *e = &m->track;
         double ms = R(m_s);
         lti_init(e, 3, 2);

@@ -41,6 +41,9 @@ from .scattering import rotation, wave_variables
 DRIFT_TOLERANCE = 1e-10
 #: The DelayChannel snaps interpolation weights this close to 0 or 1 (``SNAP`` in its model.c).
 SNAP = 1e-9
+#: A point within this fraction of ``T_s`` of a sample instant is that instant (``DEVICE_SNAP``
+#: of components/common/sampled_device.h).
+DEVICE_SNAP = 1e-6
 
 
 class NotLinear(Exception):
@@ -96,7 +99,10 @@ class Block:
         The memory at ``t_0``.
     startup : tuple of Maps
         The maps of points ``0 .. len(startup) - 1``; ``regular`` from then on.
-    regular : Maps
+    regular : Maps or tuple of Maps
+        The maps of every later point, or a cycle of them: point ``k`` takes
+        ``regular[k % len(regular)]`` (a block that samples every ``n`` points: the HSI and the
+        pd slave with ``T_s = n h``, whose sample points are ``k % n == 0``).
     """
 
     states: tuple
@@ -106,11 +112,18 @@ class Block:
     sources: tuple
     initial: np.ndarray
     startup: tuple
-    regular: Maps
+    regular: Maps | tuple
 
     def maps(self, k: int) -> Maps:
-        """The maps at communication point ``k``."""
-        return self.startup[k] if k < len(self.startup) else self.regular
+        """The maps at communication point ``k`` (``k`` alone decides them)."""
+        if k < len(self.startup):
+            return self.startup[k]
+        return self.regular[k % self.period] if isinstance(self.regular, tuple) else self.regular
+
+    @property
+    def period(self) -> int:
+        """The length of the cycle of the regular maps (1: time-invariant from the startup on)."""
+        return len(self.regular) if isinstance(self.regular, tuple) else 1
 
 
 @dataclass
@@ -413,24 +426,172 @@ def _human(comp, h: float) -> Block:
 
 
 def _hsi(comp, h: float) -> Block:
-    """``m_d xddot_m = f_h - f_m - b_d xdot_m``, scheme ``trapezoid`` or ``zoh``."""
+    """``m_d xddot = f_h - f_act - b_d xdot``, scheme ``trapezoid`` (``f_act = f_m``, the outputs
+    the true motion) or ``zoh`` (the physical device: :func:`_sampled_device`)."""
     m, b = float(comp.value("m_d")), float(comp.value("b_d"))
-    a, g = np.array([[0.0, 1.0], [0.0, -b / m]]), np.array([[0.0], [1.0 / m]])
     x0 = [float(comp.value("x0")), float(comp.value("v0"))]
-    inputs, outputs = ("f_h", "f_m"), ("x_m", "xdot_m", "f_sensor")
-    sensor = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
-    net, state = np.array([[1.0, -1.0]]), np.vstack([np.eye(2), [0.0, 0.0]])
+    inputs, outputs = ("f_h", "f_m"), ("x_m", "xdot_m", "f_sensor", "x_handle", "xdot_handle")
     scheme = comp.choice("scheme")
     if scheme not in ("trapezoid", "zoh"):
         raise NotLinear(comp.name, f"HSI scheme {scheme!r} is unknown (trapezoid or zoh)")
+    if scheme == "trapezoid":
+        _ideal_device(comp, "scheme = trapezoid")
     if scheme == "zoh":
-        phi, gamma = zero_order_hold(a, g, h)
-        regular = _maps(phi, gamma @ net, np.zeros((2, 0)), state, sensor, np.zeros((3, 0)))
-        return Block(("x_m", "xdot_m"), frozenset({"x_m"}), inputs, outputs, (), np.array(x0), (),
-                     regular)
-    return _trapezoid_block(a=a, b=g, h=h, drive=net, x0=x0, out_z=state, out_u=sensor,
-                            names=(inputs, outputs), states=["x_m", "xdot_m", "(f_h-f_m)[k-1]"],
-                            positions={"x_m"})
+        def displayed(xm, vm):
+            return np.zeros(len(xm[0])), np.array([0.0, 1.0])  # the DAC latches f_m
+
+        def out(s_rows, xm, vm):  # x_m, xdot_m measured; f_sensor = f_h; the true motion
+            x, v = s_rows
+            return (np.vstack([xm[0], vm[0], 0 * x, x, v]),
+                    np.vstack([xm[1], vm[1], [1.0, 0.0], [0.0, 0.0], [0.0, 0.0]]))
+
+        return _sampled_device(comp, h, m=m, b=b, x0=x0, inputs=inputs, outputs=outputs,
+                               external=np.array([1.0, 0.0]), sign=-1.0, command=displayed,
+                               out=out, labels=("x_handle", "xdot_handle"))
+    a, g = np.array([[0.0, 1.0], [0.0, -b / m]]), np.array([[0.0], [1.0 / m]])
+    sensor = np.zeros((5, 2))
+    sensor[2, 0] = 1.0
+    state = np.vstack([np.eye(2), [0.0, 0.0], np.eye(2)])
+    return _trapezoid_block(a=a, b=g, h=h, drive=np.array([[1.0, -1.0]]), x0=x0, out_z=state,
+                            out_u=sensor, names=(inputs, outputs),
+                            states=["x_m", "xdot_m", "(f_h-f_m)[k-1]"], positions={"x_m"})
+
+
+def _ideal_device(comp, setting: str) -> None:
+    """The sensor and DAC options are at their defaults (the FMU refuses them in ``setting``)."""
+    if comp.choice("velocity") != "sampled":
+        raise NotLinear(comp.name, f"{comp.builtin} velocity = {comp.choice('velocity')!r} in "
+                        f"{setting}: the FMU refuses it (the options belong to scheme zoh)")
+    for name in ("counts_per_metre", "f_max", "T_s"):
+        if float(comp.value(name)) != 0.0:
+            raise NotLinear(comp.name, f"{comp.builtin} {name} = {comp.value(name)} in {setting}: "
+                            "the FMU refuses it (the options belong to scheme zoh)")
+
+
+def samples_per_period(comp, h: float) -> int:
+    """``T_s`` of an HSI or pd slave as a whole number ``n`` of the block's steps ``h`` (1 for
+    ``T_s = 0``); within the FMU's snapping (``DEVICE_SNAP`` of sampled_device.h), else
+    :class:`NotLinear` (the FMU refuses the steps that would pass a sample instant)."""
+    T_s = float(comp.value("T_s"))
+    if T_s == 0.0:
+        return 1
+    n = round(T_s / h)
+    if n < 1 or abs(T_s - n * h) > DEVICE_SNAP * T_s:
+        raise NotLinear(comp.name, f"{comp.builtin} T_s = {T_s:g} is not a whole number of its "
+                        f"steps h = {h:g}: the FMU refuses a step that passes a sample instant")
+    return n
+
+
+def _sampled_device(comp, h: float, *, m, b, x0, inputs, outputs, external, sign, command, out,
+                    labels, extra=()) -> Block:
+    """The physical device (``components/common/sampled_device``, docs/components.md "The
+    sampled device") as maps periodic in the point index ``k``.
+
+    The memory is ``s = [x, v, x_meas, v_meas, f_act, *extra]``: the true motion, the last
+    sample's measurements and the DAC's held force. At a sample point (``k % n == 0``, ``n``
+    :func:`samples_per_period`) the measurements are new (linear rows over ``s``: the encoder
+    reads ``x``; the velocity is ``v``, the difference ``(x - x_meas)/T`` or its low-pass, and
+    ``v`` at ``k = 0``) and the DAC latches ``command``; elsewhere all three are held. Over each
+    step ``[x, v]+ = Phi [x, v] + Gamma (external u + sign f_act)`` (scipy's ZOH step). What no
+    output can see is pruned from the memory (e.g. the held force when ``n = 1``). The encoder's
+    resolution and the DAC's saturation are not linear: :class:`NotLinear`.
+
+    Parameters
+    ----------
+    m, b : float
+        The mass and its viscous friction.
+    x0 : sequence of 2 float
+        The initial position and velocity.
+    inputs, outputs : tuple of str
+        The block's ports.
+    external : ndarray
+        The external force on the mass as a row over the inputs.
+    sign : float
+        The sign of the DAC's force on the mass.
+    command : callable
+        ``command(x_meas, v_meas) -> (s_row, u_row)``: the force sent at a sample, from the new
+        measurements (each a pair of rows over ``s`` and the inputs).
+    out : callable
+        ``out((x_row, v_row), x_meas, v_meas) -> (C, D)`` of the outputs.
+    labels : tuple of str
+        The labels of ``x`` and ``v``.
+    extra : sequence of (label, is_position, update)
+        More memory, changed at the samples only: ``update(x_meas, v_meas) -> (s_row, u_row)``
+        of its next value (the pd slave's ``x_cmd``).
+    """
+    for name, why in (("counts_per_metre", "the encoder's counts quantise the position"),
+                      ("f_max", "the DAC saturates the force")):
+        if float(comp.value(name)) != 0.0:
+            raise NotLinear(comp.name, f"{comp.builtin} {name} = {comp.value(name)}: {why}, which "
+                            "is not linear")
+    velocity = comp.choice("velocity")
+    if velocity not in ("sampled", "difference", "filtered"):
+        raise NotLinear(comp.name, f"{comp.builtin} velocity {velocity!r} is unknown")
+    n = samples_per_period(comp, h)
+    T = n * h
+    alpha = -math.expm1(-2.0 * math.pi * float(comp.value("f_c")) * T)
+    phi, gamma = zero_order_hold(np.array([[0.0, 1.0], [0.0, -b / m]]), np.array([[0.0], [1.0 / m]]), h)
+    size, ni = 5 + len(extra), len(inputs)
+    X, V, XM, VM, F = range(5)
+    unit = np.eye(size)
+    none = np.zeros(ni)
+
+    def maps(first: bool, sample: bool) -> Maps:
+        if sample:
+            xm = (unit[X], none)
+            if first or velocity == "sampled":
+                vm = (unit[V], none)
+            else:
+                rate = (unit[X] - unit[XM]) / T
+                vm = (rate if velocity == "difference" else unit[VM] + alpha * (rate - unit[VM]), none)
+            f = command(xm, vm)
+        else:
+            xm, vm, f = (unit[XM], none), (unit[VM], none), (unit[F], none)
+        A, B = unit.copy(), np.zeros((size, ni))
+        A[:2] = 0.0
+        A[:2, :2] = phi
+        A[:2] += gamma * sign * f[0]
+        B[:2] = gamma * (external + sign * f[1])
+        for row, (s_row, u_row) in ((XM, xm), (VM, vm), (F, f)):
+            A[row], B[row] = s_row, u_row
+        for j, (_, _, update) in enumerate(extra):
+            if sample:
+                A[5 + j], B[5 + j] = update(xm, vm)
+        C, D = out((unit[X], unit[V]), xm, vm)
+        return _maps(A, B, np.zeros((size, 0)), C, D, np.zeros((len(C), 0)))
+
+    cycle = tuple(maps(False, p == 0) for p in range(n))
+    startup = (maps(True, True),) if velocity != "sampled" else ()
+    states = (*labels, "x_meas[held]", "v_meas[held]", "f_act[held]", *(e[0] for e in extra))
+    positions = {labels[0], "x_meas[held]"} | {e[0] for e in extra if e[1]}
+    initial = np.zeros(size)
+    initial[:2] = x0
+    return _pruned(Block(states, frozenset(positions), inputs, outputs, (), initial, startup,
+                         cycle if n > 1 else cycle[0]))
+
+
+def _pruned(block: Block) -> Block:
+    """``block`` without the memory no output can see (directly or through other memory)."""
+    every = list(block.startup) + list(block.regular if block.period > 1 else [block.regular])
+    seen = np.zeros(len(block.states), dtype=bool)
+    for m in every:
+        seen |= np.any(m.C != 0.0, axis=0)
+    while True:
+        more = seen.copy()
+        for m in every:
+            more |= np.any(m.A[seen] != 0.0, axis=0)
+        if np.array_equal(more, seen):
+            break
+        seen = more
+    keep = np.nonzero(seen)[0]
+
+    def cut(m: Maps) -> Maps:
+        return _maps(m.A[np.ix_(keep, keep)], m.B[keep], m.F[keep], m.C[:, keep], m.D, m.E)
+
+    states = tuple(block.states[j] for j in keep)
+    regular = tuple(map(cut, block.regular)) if block.period > 1 else cut(block.regular)
+    return Block(states, frozenset(block.positions & set(states)), block.inputs, block.outputs,
+                 block.sources, block.initial[keep], tuple(map(cut, block.startup)), regular)
 
 
 def _scattering_matrix(comp) -> np.ndarray:
@@ -572,8 +733,10 @@ def _tdpa_channel(comp, h: float) -> Block:
 
 def _teleoperator(comp, h: float) -> Block:
     """Mode ``ideal`` (``xdot_s = xdot_cmd``, ``x_s`` its trapezoidal integral) or ``pd``
-    (``m_s xddot_s = Kd (xdot_cmd - xdot_s) + Kp (x_cmd - x_s) - b_s xdot_s - f_env``), scheme
-    ``trapezoid`` or ``zoh``; ``f_e = f_env``."""
+    (``m_s xddot_s = F - b_s xdot_s - f_env``): scheme ``trapezoid``, the continuous law
+    ``F = Kd (xdot_cmd - xdot_s) + Kp (x_cmd - x_s)``, or ``zoh``, the physical slave
+    (:func:`_sampled_device`: that law at the samples on the measurements, ``x_cmd+ = x_cmd +
+    T xdot_cmd``); ``f_e = f_env``."""
     mode, scheme = comp.choice("mode"), comp.choice("scheme")
     if mode not in ("ideal", "pd"):
         raise NotLinear(comp.name, f"Teleoperator mode {mode!r} is unknown (ideal or pd)")
@@ -581,6 +744,8 @@ def _teleoperator(comp, h: float) -> Block:
         raise NotLinear(comp.name, f"Teleoperator scheme {scheme!r} is unknown (trapezoid or zoh)")
     inputs, outputs = ("xdot_cmd", "f_env"), ("xdot_s", "x_s", "f_e")
     measured = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    if mode == "ideal" or scheme == "trapezoid":
+        _ideal_device(comp, f"mode {mode}, scheme {scheme}")
     if mode == "ideal":
         follow = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])  # xdot_s = xdot_cmd, f_e = f_env
         return _trapezoid_block(a=np.zeros((0, 0)), b=np.zeros((0, 1)), h=h, drive=np.eye(1, 2),
@@ -588,17 +753,31 @@ def _teleoperator(comp, h: float) -> Block:
                                 names=(inputs, outputs), states=["x_s", "xdot_cmd[k-1]"],
                                 positions={"x_s"}, track=True)
     ms, bs, Kp, Kd = (float(comp.value(p)) for p in ("m_s", "b_s", "Kp", "Kd"))
+    if scheme == "zoh":
+        T = samples_per_period(comp, h) * h
+        x_cmd = 5  # the memory index of x_cmd (after the device's five)
+
+        def pd(xm, vm):
+            s_row = Kp * (np.eye(6)[x_cmd] - xm[0]) - Kd * vm[0]
+            return s_row, np.array([Kd, 0.0]) - Kp * xm[1] - Kd * vm[1]
+
+        def integrate(xm, vm):
+            return np.eye(6)[x_cmd], np.array([T, 0.0])
+
+        def out(s_rows, xm, vm):  # the true motion; f_e = f_env
+            x, v = s_rows
+            return np.vstack([v, x, 0 * x]), measured
+
+        return _sampled_device(comp, h, m=ms, b=bs, x0=[0.0, 0.0], inputs=inputs, outputs=outputs,
+                               external=np.array([0.0, -1.0]), sign=1.0, command=pd, out=out,
+                               labels=("x_s", "xdot_s"), extra=[("x_cmd", True, integrate)])
     a = np.array([[0.0, 1.0, 0.0], [-Kp / ms, -(Kd + bs) / ms, Kp / ms], [0.0, 0.0, 0.0]])
     g = np.array([[0.0, 0.0], [Kd / ms, -1.0 / ms], [1.0, 0.0]])
     pick = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # xdot_s, x_s from z
-    states, positions = ["x_s", "xdot_s", "x_cmd"], {"x_s", "x_cmd"}
-    if scheme == "zoh":
-        phi, gamma = zero_order_hold(a, g, h)
-        regular = _maps(phi, gamma, np.zeros((3, 0)), pick, measured, np.zeros((3, 0)))
-        return Block(tuple(states), frozenset(positions), inputs, outputs, (), np.zeros(3), (), regular)
     return _trapezoid_block(a=a, b=g, h=h, drive=np.eye(2), x0=[0.0] * 3, out_z=pick,
                             out_u=measured, names=(inputs, outputs),
-                            states=states + ["xdot_cmd[k-1]", "f_env[k-1]"], positions=positions)
+                            states=["x_s", "xdot_s", "x_cmd", "xdot_cmd[k-1]", "f_env[k-1]"],
+                            positions={"x_s", "x_cmd"})
 
 
 def _environment_model(comp) -> tuple:
@@ -776,6 +955,11 @@ def sampled_loop(system) -> SampledLoop:
     """
     h = float(system.step)
     blocks = {name: block(comp, h) for name, comp in system.components.items()}
+    for name, b in blocks.items():
+        if b.period > 1:
+            raise NotLinear(name, f"it samples every {b.period} communication steps (T_s): its maps "
+                            "are periodic, and the sampled loop is the recursion of maps that settle "
+                            "to one; set T_s = 0 or the step to T_s")
     passive_off = [name for name, comp in system.components.items() if comp.builtin == "TdpaChannel"]
     for name in passive_off:
         if (name, "d") in system.sources or float(system.components[name].value("d")) != 0.0:
