@@ -216,3 +216,58 @@ def test_a_config_whose_choices_are_given_by_name_runs_as_by_value():
                          "components.teleoperator.mode=1"], progress=False)
     assert by_name.system.components["scattering_l"].values["mode"] == 2
     assert by_name.data.tobytes() == by_value.data.tobytes()
+
+
+# ---------------------------------------------------------------- dependencies by parameter
+
+def test_the_physical_hsi_takes_the_operator_out_of_the_loop():
+    """scheme zoh: no HSI output but f_sensor depends on an input (depends_when of its spec), so
+    the loop is the channel's and the slave's alone; with the physical pd slave too, the
+    teleoperator and the environment leave it as well."""
+    found, _ = loops(load_system(SECTION5, ['components.hsi.scheme="zoh"']))
+    assert len(found) == 1 and {f"{i}.{v}" for i, v in found[0]} == LOOP
+    both = ['components.hsi.scheme="zoh"', 'components.teleoperator.mode="pd"',
+            'components.teleoperator.scheme="zoh"']
+    found, _ = loops(load_system(SECTION5, both))
+    members = {i for comp in found for i, _ in comp}
+    assert members and not members & {"human", "hsi", "teleoperator", "environment"}
+    system = load_system(SECTION5, ['components.hsi.scheme="zoh"'])
+    ports = system.components["hsi"].interface
+    assert ports.depends("x_m") == () and ports.depends("f_sensor") == ("f_h",)
+
+
+def test_the_model_description_declares_the_dependencies_of_every_scheme(fmu):
+    """FMI 2.0's dependencies are static: the modelDescription.xml keeps the trapezoidal
+    scheme's (a superset, true in both), and an HSI loaded from its .fmu file plans with it."""
+    from fmpy import read_model_description
+
+    description = read_model_description(fmu("HSI"))
+    depends = {u.variable.name: sorted(v.name for v in u.dependencies) for u in description.outputs}
+    assert depends["x_m"] == depends["x_handle"] == ["f_h", "f_m"]
+    system = load_system(SECTION5, [f'components.hsi.fmu="{fmu("HSI")}"',
+                                    'components.hsi.scheme="zoh"'])
+    assert set(system.components["hsi"].interface.depends("x_m")) == {"f_h", "f_m"}
+
+
+def test_a_parameter_that_decides_the_dependencies_cannot_be_exported():
+    from orchestrator.config import ConfigError
+
+    with pytest.raises(ConfigError, match="decides which outputs of hsi depend") as error:
+        load_system(SECTION5, ['export.parameters={scheme = "hsi.scheme"}'])
+    assert "leave it out of [export] parameters" in str(error.value)
+
+
+def test_depends_when_is_checked(tmp_path):
+    from orchestrator.spec import SpecError, load_spec
+
+    base = (Path(__file__).parents[1] / "components" / "HSI" / "spec.toml").read_text()
+    for wrong, words in [('{ when = { scheme = "euler" }, depends = [] }', "item of an Enumeration"),
+                         ('{ when = { m_d = "zoh" }, depends = [] }', "item of an Enumeration"),
+                         ('{ when = { scheme = "zoh" }, depends = ["f_x"] }', "subset"),
+                         ('{ scheme = "zoh" }', "each depends_when entry")]:
+        path = tmp_path / wrong.replace(" ", "").replace('"', "")[:20] / "spec.toml"
+        path.parent.mkdir()
+        path.write_text(base.replace('depends_when = [{ when = { scheme = "zoh" }, depends = [] }]',
+                                     f"depends_when = [{wrong}]", 1))
+        with pytest.raises(SpecError, match=words):
+            load_spec(path)
