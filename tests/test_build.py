@@ -133,7 +133,7 @@ def test_an_fmu_is_built_from_the_runtime_and_the_shared_files_it_lists(fmus):
                  "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"}
     own = {"model.c", "model.h"}
     expected = {"Human": runtime | own,
-                "HSI": runtime | own | {"lti_env.c", "lti_env.h"},
+                "HSI": runtime | own | {"lti_env.c", "lti_env.h", "sampled_device.c", "sampled_device.h"},
                 "SpringDamper": runtime | own | {"lti_env.c", "lti_env.h",
                                                  "environment_model.c", "environment_model.h"},
                 "ScatteringLeft": runtime | own | {"scattering.c", "scattering.h",
