@@ -3,7 +3,7 @@
 It follows the contract in :mod:`orchestrator.plan` to the letter (the compiled engine must
 reproduce its numbers bit for bit): at every communication point the plan's operations make
 all signals consistent (algebraic loops solved by Newton's method), the record row is copied,
-then every FMU steps.
+then every FMU steps (a fast group's in substeps, plan.py "Multi-rate").
 """
 
 from __future__ import annotations
@@ -147,11 +147,12 @@ class _Loop:
 
 
 def signal_error(plan: Plan, instance: int, vr: int, is_get: bool, value: float, step: int,
-                 t: float) -> SignalError:
+                 t: float, substep: int | None = None) -> SignalError:
     """The :class:`~orchestrator.plan.SignalError` of a value out of bounds (both masters)."""
     inst = plan.instances[instance]
     return SignalError(inst.name, inst.real_names.get(vr, f"vr {vr}"),
-                       "output" if is_get else "input", float(value), plan.divergence_bound, step, t)
+                       "output" if is_get else "input", float(value), plan.divergence_bound, step, t,
+                       substep)
 
 
 def norm(r: list, x: list) -> float:
@@ -221,10 +222,22 @@ def run(plan: Plan, progress: bool | None = None) -> Trace:
     if progress is None:
         progress = sys.stderr.isatty()
     current = [None]
-    ops = []
-    for op in plan.point:
-        ops.append(_Loop(plan, op, current) if isinstance(op, SolveLoop) else _Call(plan, op))
+
+    def compiled(point):
+        return [_Loop(plan, op, current) if isinstance(op, SolveLoop) else _Call(plan, op) for op in point]
+
+    def consistent(ops, values, t):
+        for op in ops:
+            if isinstance(op, _Call):
+                current[0] = op
+                op(values)
+            else:
+                op(values, t)
+
+    ops = compiled(plan.point)
     steppers = [(i, plan.instances[i].slave) for i in plan.do_step]
+    groups = [(compiled(g.point), [(i, plan.instances[i].slave) for i in g.do_step], g.n)
+              for g in plan.groups]
     values = [float(v) for v in plan.initial]
     record = [int(s) for s in plan.record]
     n, h, start = plan.n_steps, plan.step, plan.start
@@ -232,17 +245,11 @@ def run(plan: Plan, progress: bool | None = None) -> Trace:
     error, done = None, 0
     began = _time.perf_counter()
     bar = tqdm(total=n, disable=not progress, unit="step", mininterval=0.5)
-    k = 0
-    t = start
+    k, t, substep = 0, start, None  # t: the time of the call being made (t_j in a substep)
     try:
         for k in range(n + 1):
-            t = start + k * h
-            for op in ops:
-                if isinstance(op, _Call):
-                    current[0] = op
-                    op(values)
-                else:
-                    op(values, t)
+            t, substep = start + k * h, None
+            consistent(ops, values, t)
             rows[k] = [values[s] for s in record]
             done = k + 1
             if k == n:
@@ -250,6 +257,16 @@ def run(plan: Plan, progress: bool | None = None) -> Trace:
             for i, slave in steppers:
                 current[0] = i
                 _status("fmi2DoStep", slave.fmi2DoStep(slave.component, t, h, 1))
+            point = t
+            for sub_ops, sub_steppers, count in groups:  # plan.py, "Multi-rate"
+                h_g = h / count
+                for substep in range(count):
+                    t = point + substep * h_g
+                    if substep > 0:
+                        consistent(sub_ops, values, t)
+                    for i, slave in sub_steppers:
+                        current[0] = i
+                        _status("fmi2DoStep", slave.fmi2DoStep(slave.component, t, h_g, 1))
             if (k + 1) % 1000 == 0:
                 bar.update(1000)
     except FMICallException as exc:
@@ -259,10 +276,10 @@ def run(plan: Plan, progress: bool | None = None) -> Trace:
         inst = plan.instances[index]
         names = () if isinstance(where, int) else [inst.real_names[vr] for vr in where.vr_list]
         error = FMUError(inst.name, function, list(inst.messages) or [str(exc)], t, k,
-                         exc.status, names)
+                         exc.status, names, substep)
     except _OutOfBound as exc:
         error = signal_error(plan, exc.call.instance, exc.call.vr_list[exc.position],
-                             exc.call.is_get, exc.value, k, t)
+                             exc.call.is_get, exc.value, k, t, substep)
     except LoopError as exc:
         error = exc
     except KeyboardInterrupt:
@@ -271,7 +288,7 @@ def run(plan: Plan, progress: bool | None = None) -> Trace:
         bar.update(max(done - 1, 0) - bar.n)
         bar.close()
     wall = _time.perf_counter() - began
-    loops = [op for op in ops if isinstance(op, _Loop)]
+    loops = [op for op in [*ops, *(op for g in groups for op in g[0])] if isinstance(op, _Loop)]
     stats = {"loops": [{"signals": list(op.op.signals), "tears": len(op.op.unknowns),
                         "newton_iterations": op.iterations, "jacobians": op.jacobians,
                         "max_iterations_per_point": op.max_iterations_used} for op in loops]}

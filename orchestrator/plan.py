@@ -39,7 +39,9 @@ communication point. Each op is one of:
     An algebraic loop (a strongly connected component of the direct-feedthrough graph), solved
     by Newton's method on its tear variables; see *Loops* below.
 
-``plan.do_step`` is the tuple of instance indices stepped (in that order) after each point.
+``plan.do_step`` is the tuple of instance indices stepped (in that order) after each point,
+``plan.groups`` the fast groups (:class:`FastGroup`, see *Multi-rate*; empty unless the config
+has ``[simulation.substeps]``).
 
 The run (``n = plan.n_steps``; times are computed, never accumulated)::
 
@@ -50,13 +52,35 @@ The run (``n = plan.n_steps``; times are computed, never accumulated)::
         row k of the record = values[plan.record] # copied, float64
         if k == n: stop
         for i in plan.do_step: fmi2DoStep(instance i, t, plan.step, fmi2True)
+        for g in plan.groups:                     # in order
+            h_g = plan.step / g.n                 # float64
+            for j in 0 .. g.n - 1:
+                t_j = t + j * h_g                 # float64, exactly this expression
+                if j > 0: run g.point at time t_j
+                for i in g.do_step: fmi2DoStep(instance i, t_j, h_g, fmi2True)
 
 so the record has ``n + 1`` rows, at ``t_0 = start`` .. ``t_n = stop``.
+
+Multi-rate
+----------
+A :class:`FastGroup` (``n > 1``) is a set of instances connected to each other and stepped at
+``step / n`` (``[simulation.substeps]``, docs/orchestrator.md "Multi-rate plans"): the physical
+blocks (the hand on the device), while the rest runs at the loop's rate. At ``t_k`` the whole
+system is made consistent by ``plan.point`` as in a single-rate plan. Substep ``j = 0`` starts
+from it; before each later substep ``g.point`` makes only the group's own connections
+consistent (Gets and Sets among its instances, its own algebraic loops solved as *Loops* says,
+each :class:`SolveLoop` of a sub-point keeping its own factorisation). The inputs the group
+takes from outside are not set again: the FMUs hold them as set at ``t_k`` (a zero-order hold,
+the DAC), and what the group's outputs feed outside is read at the communication points only
+(the sampler). ``t_j`` starts at ``t_j = t`` and never accumulates (``j * h_g`` is one product);
+each FMU's own clock accumulates ``t_j + h_g`` and stays within its tolerance of the next
+``t_j``. A fault in a group's sub-point or step is reported with ``k``, ``substep = j`` and
+``t = t_j``. With no fast group the plan and every result are those of a single-rate plan.
 
 Faults
 ------
 The run stops at the first fault, in the order the operations meet them; ``k`` is the point
-(the *step*) and ``t`` its time. The rows completed so far (``0 .. k-1``, and row ``k`` when
+(the *step*) and ``t`` its time (in a fast group's substep ``j``: ``t_j``, and ``substep = j``). The rows completed so far (``0 .. k-1``, and row ``k`` when
 the fault is in ``fmi2DoStep`` after it was recorded) are kept, the error is returned in the
 trace, and both masters give the same rows and the same error (:meth:`~FMUError.details`):
 
@@ -139,7 +163,7 @@ The reference implementation is :mod:`orchestrator.master`.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -155,10 +179,13 @@ STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal"
 FMI2_FATAL = 4
 
 
-def _at(step, time) -> str:
+def _at(step, time, substep=None) -> str:
     if time is None:
         return ""
-    return f" at step {step} (t = {time:.6g} s)" if step is not None else f" at t = {time:.6g} s"
+    if step is None:
+        return f" at t = {time:.6g} s"
+    within = f", substep {substep}" if substep is not None else ""
+    return f" at step {step}{within} (t = {time:.6g} s)"
 
 
 class FMUError(Exception):
@@ -172,9 +199,11 @@ class FMUError(Exception):
     messages : list of str
         What the FMU logged (``"[STATUS] text"``), or the loader's error.
     time : float or None
-        The communication point (None before the run).
+        The communication point, or the substep's time ``t_kj`` (None before the run).
     step : int or None
         Its index ``k``.
+    substep : int or None
+        ``j`` when the call was a fast group's (``0 .. n-1``; "Multi-rate" above), else None.
     status : int or None
         The fmi2Status returned (None when the call raised no status, e.g. loading).
     variables : tuple of str
@@ -184,20 +213,24 @@ class FMUError(Exception):
     kind = "fmu"
 
     def __init__(self, instance: str, function: str, messages: list[str], time: float | None = None,
-                 step: int | None = None, status: int | None = None, variables: tuple = ()):
+                 step: int | None = None, status: int | None = None, variables: tuple = (),
+                 substep: int | None = None):
         self.instance, self.function, self.messages, self.time = instance, function, messages, time
         self.step, self.status, self.variables = step, status, tuple(variables)
+        self.substep = substep
         what = f"{function} failed" if status is None else f"{function} returned {status_name(status)}"
         of = f" ({', '.join(self.variables)})" if self.variables else ""
         log = "; ".join(messages) if messages else "(the FMU logged no message)"
-        super().__init__(f"instance '{instance}': {what}{of}{_at(step, time)}: {log}")
+        super().__init__(f"instance '{instance}': {what}{of}{_at(step, time, substep)}: {log}")
 
     def details(self) -> dict:
-        """What failed, as JSON-able data (``summary.json`` ``failure``)."""
-        return {"kind": self.kind, "instance": self.instance, "function": self.function,
-                "status": None if self.status is None else status_name(self.status),
-                "variables": list(self.variables), "step": self.step, "time": self.time,
-                "messages": list(self.messages)}
+        """What failed, as JSON-able data (``summary.json`` ``failure``; ``substep`` only when
+        in a fast group's substep)."""
+        out = {"kind": self.kind, "instance": self.instance, "function": self.function,
+               "status": None if self.status is None else status_name(self.status),
+               "variables": list(self.variables), "step": self.step, "time": self.time,
+               "messages": list(self.messages)}
+        return out | ({"substep": self.substep} if self.substep is not None else {})
 
 
 def status_name(status: int) -> str:
@@ -209,16 +242,18 @@ class SignalError(Exception):
     """A signal left ``abs(v) <= divergence_bound`` (or was NaN or infinite) at a port.
 
     Attributes: ``instance``, ``variable``, ``causality`` ("output": read by a Get, "input":
-    about to be set), ``value``, ``bound``, ``step``, ``time``.
+    about to be set), ``value``, ``bound``, ``step``, ``time``, ``substep`` (as in
+    :class:`FMUError`).
     """
 
     kind = "signal"
 
     def __init__(self, instance: str, variable: str, causality: str, value: float, bound: float,
-                 step: int, time: float):
+                 step: int, time: float, substep: int | None = None):
         self.instance, self.variable, self.causality = instance, variable, causality
         self.value, self.bound, self.step, self.time = value, bound, step, time
-        where = f"{causality} {instance}.{variable} = {value!r}{_at(step, time)}"
+        self.substep = substep
+        where = f"{causality} {instance}.{variable} = {value!r}{_at(step, time, substep)}"
         if value != value or abs(value) == float("inf"):
             why = (f"a non-finite value reached a port (the FMU {instance!r} produced it)"
                    if causality == "output" else "a non-finite value was to be set")
@@ -230,9 +265,10 @@ class SignalError(Exception):
     def details(self) -> dict:
         """What failed, as JSON-able data (non-finite values as text)."""
         finite = self.value == self.value and abs(self.value) != float("inf")
-        return {"kind": self.kind, "instance": self.instance, "variable": self.variable,
-                "causality": self.causality, "value": self.value if finite else repr(self.value),
-                "bound": self.bound, "step": self.step, "time": self.time}
+        out = {"kind": self.kind, "instance": self.instance, "variable": self.variable,
+               "causality": self.causality, "value": self.value if finite else repr(self.value),
+               "bound": self.bound, "step": self.step, "time": self.time}
+        return out | ({"substep": self.substep} if self.substep is not None else {})
 
 
 class Interrupted(KeyboardInterrupt):
@@ -310,6 +346,17 @@ class SolveLoop:
     signals: tuple[str, ...]  # every signal of the loop, for the error message
 
 
+@dataclass(frozen=True)
+class FastGroup:
+    """Instances stepped ``n`` times by ``step / n`` after each point (module docstring,
+    "Multi-rate"): ``point`` makes the group's own connections consistent (Get, Set and
+    SolveLoop among its instances only), ``do_step`` its instances in order."""
+
+    n: int
+    point: tuple
+    do_step: tuple[int, ...]
+
+
 @dataclass
 class Instance:
     """One FMU instance of the plan.
@@ -357,6 +404,7 @@ class Plan:
     n_steps: int
     divergence_bound: float = DIVERGENCE_BOUND
     warnings: list = field(default_factory=list)  # what make_plan warned about (summary.json)
+    groups: list = field(default_factory=list)  # of FastGroup, stepped after do_step
 
     @property
     def n_slots(self) -> int:
@@ -428,6 +476,66 @@ class _Builder:
             self.ops.append(kind(instance, tuple(vrs), tuple(slots)))
 
 
+def _consistent(system, instances, index, slot, slot_names, initial, computed) -> list:
+    """The Gauss-Seidel ops that make the connections of ``system`` consistent at a point.
+
+    The outputs are read in the order of the direct-feedthrough graph (:mod:`orchestrator.graph`),
+    every algebraic loop torn and solved (:class:`SolveLoop`); then the inputs of ``instances``
+    that no read output depends on are set. ``computed`` (``{tear output: slot}``) gives each
+    tear the slot its fresh value is written to, made on first use (shared between the point and
+    a fast group's sub-point: a loop writes it before reading it).
+    """
+    nodes, edges = feedthrough_graph(system)
+    sources = system.sources
+    vr = lambda signal: system.port(signal).vr  # noqa: E731
+
+    def set_inputs(builder, inst, inputs):
+        """Set the given connected inputs of ``inst`` from their sources' slots."""
+        chosen = [(inp, sources[(inst, inp)]) for inp in inputs if (inst, inp) in sources]
+        builder.add(Set, index[inst], [vr((inst, i)) for i, _ in chosen], [slot[src] for _, src in chosen])
+        return [i for i, _ in chosen]
+
+    builder = _Builder()
+    done = set()  # inputs (instance, input) set at this point
+    for comp in strongly_connected(nodes, edges):
+        if not is_loop(comp, edges):
+            (inst, out), = comp
+            need = [i for i in system.components[inst].interface.depends(out) if (inst, i) not in done]
+            done.update((inst, i) for i in set_inputs(builder, inst, need))
+            builder.add(Get, index[inst], [vr((inst, out))], [slot[(inst, out)]])
+            continue
+        members = set(comp)
+        torn = tear(comp, edges)
+        for node in torn:
+            if node not in computed:
+                computed[node] = len(slot_names)
+                slot_names.append(f"{node[0]}.{node[1]}:computed")
+                initial.append(0.0)
+        # inputs fed from outside the loop are constant during the iterations: set them first
+        for inst, out in comp:
+            need = [i for i in system.components[inst].interface.depends(out)
+                    if (inst, i) not in done and sources.get((inst, i)) not in members]
+            done.update((inst, i) for i in set_inputs(builder, inst, need))
+        sub_edges = {n: ([] if n in torn else [m for m in edges[n] if m in members]) for n in comp}
+        inner, inner_done = _Builder(), set()
+        for (inst, out), in strongly_connected(comp, sub_edges):
+            need = [i for i in system.components[inst].interface.depends(out)
+                    if (inst, i) not in done and (inst, i) not in inner_done]
+            inner_done.update((inst, i) for i in set_inputs(inner, inst, need))
+            target = computed[(inst, out)] if (inst, out) in torn else slot[(inst, out)]
+            inner.add(Get, index[inst], [vr((inst, out))], [target])
+        done |= inner_done
+        signals = tuple(f"{i}.{v}" for i, v in comp)
+        builder.ops.append(SolveLoop(tuple(inner.ops), tuple(slot[n] for n in torn),
+                                     tuple(computed[n] for n in torn), system.loop_tolerance,
+                                     system.loop_max_iterations, signals))
+    for inst in instances:  # inputs no read output depends on: set before the step
+        rest = [p.name for p in system.components[inst].interface.of("input")
+                if (inst, p.name) not in done]
+        set_inputs(builder, inst, rest)
+    return builder.ops
+
+
 def make_plan(system) -> Plan:
     """The executable :class:`Plan` of a validated :class:`~orchestrator.system.System`.
 
@@ -437,72 +545,44 @@ def make_plan(system) -> Plan:
       solved at every point by Newton's method on a few tear variables (:class:`SolveLoop`).
     - **Jacobi**: every output is read first, then every input set: each connection then
       delays by one communication step (a classic, parallel-friendly scheme).
+
+    Each fast group of ``system.fast_groups`` (``[simulation.substeps]``) becomes a
+    :class:`FastGroup`: its sub-point is the Gauss-Seidel point of the group's own connections
+    alone (:func:`_consistent` of the subsystem), and its instances leave ``plan.do_step``.
     """
     names = list(system.components)
     index = {name: i for i, name in enumerate(names)}
-    nodes, edges = feedthrough_graph(system)
+    nodes, _ = feedthrough_graph(system)
     slot_names = [f"{i}.{v}" for i, v in nodes]
     slot = {n: k for k, n in enumerate(nodes)}
     initial = [0.0] * len(nodes)
     sources = system.sources
     vr = lambda signal: system.port(signal).vr  # noqa: E731
-
-    def set_inputs(builder, inst, inputs, read):
-        """Set the given connected inputs of ``inst`` from the slots ``read`` picks."""
-        chosen = [(inp, sources[(inst, inp)]) for inp in inputs if (inst, inp) in sources]
-        builder.add(Set, index[inst], [vr((inst, i)) for i, _ in chosen],
-                    [read(src) for _, src in chosen])
-        return [i for i, _ in chosen]
-
-    builder = _Builder()
     warned = []
+    computed = {}  # tear output -> the slot of its fresh value
     if system.method == "jacobi":
+        _, edges = feedthrough_graph(system)
         loops = [comp for comp in strongly_connected(nodes, edges) if is_loop(comp, edges)]
         if loops:
             warned.append(jacobi_warning(system, loops))
+        builder = _Builder()
         for node in nodes:
             builder.add(Get, index[node[0]], [vr(node)], [slot[node]])
         for inst in names:
-            set_inputs(builder, inst, [p.name for p in system.components[inst].interface.of("input")],
-                       slot.__getitem__)
+            chosen = [(p.name, sources[(inst, p.name)]) for p in system.components[inst].interface.of("input")
+                      if (inst, p.name) in sources]
+            builder.add(Set, index[inst], [vr((inst, i)) for i, _ in chosen], [slot[s] for _, s in chosen])
+        point = builder.ops
     else:
-        done = set()  # inputs (instance, input) set at this point
-        for comp in strongly_connected(nodes, edges):
-            if not is_loop(comp, edges):
-                (inst, out), = comp
-                need = [i for i in system.components[inst].interface.depends(out) if (inst, i) not in done]
-                done.update((inst, i) for i in set_inputs(builder, inst, need, slot.__getitem__))
-                builder.add(Get, index[inst], [vr((inst, out))], [slot[(inst, out)]])
-                continue
-            members = set(comp)
-            torn = tear(comp, edges)
-            computed = {}
-            for node in torn:
-                computed[node] = len(slot_names)
-                slot_names.append(f"{node[0]}.{node[1]}:computed")
-                initial.append(0.0)
-            # inputs fed from outside the loop are constant during the iterations: set them first
-            for inst, out in comp:
-                need = [i for i in system.components[inst].interface.depends(out)
-                        if (inst, i) not in done and sources.get((inst, i)) not in members]
-                done.update((inst, i) for i in set_inputs(builder, inst, need, slot.__getitem__))
-            sub_edges = {n: ([] if n in torn else [m for m in edges[n] if m in members]) for n in comp}
-            inner, inner_done = _Builder(), set()
-            for (inst, out), in strongly_connected(comp, sub_edges):
-                need = [i for i in system.components[inst].interface.depends(out)
-                        if (inst, i) not in done and (inst, i) not in inner_done]
-                inner_done.update((inst, i) for i in set_inputs(inner, inst, need, slot.__getitem__))
-                target = computed.get((inst, out), slot[(inst, out)])
-                inner.add(Get, index[inst], [vr((inst, out))], [target])
-            done |= inner_done
-            signals = tuple(f"{i}.{v}" for i, v in comp)
-            builder.ops.append(SolveLoop(tuple(inner.ops), tuple(slot[n] for n in torn),
-                                         tuple(computed[n] for n in torn), system.loop_tolerance,
-                                         system.loop_max_iterations, signals))
-        for inst in names:  # inputs no read output depends on: set before the step
-            rest = [p.name for p in system.components[inst].interface.of("input")
-                    if (inst, p.name) not in done]
-            set_inputs(builder, inst, rest, slot.__getitem__)
+        point = _consistent(system, names, index, slot, slot_names, initial, computed)
+    groups = []
+    for n, members in system.fast_groups:
+        inside = [c for c in system.connections if c.source[0] in members and c.target[0] in members]
+        sub = replace(system, connections=inside, record=[])
+        groups.append(FastGroup(n, tuple(_consistent(sub, members, index, slot, slot_names, initial,
+                                                     computed)),
+                                tuple(index[m] for m in members)))
+    fast = {i for g in groups for i in g.do_step}
     record, record_units = [], []
     for signal in system.record:
         port = system.port(signal)
@@ -526,11 +606,11 @@ def make_plan(system) -> Plan:
     for message in warned:
         warnings.warn(message, ConfigWarning, stacklevel=2)
     return Plan(instances=instances, slot_names=slot_names, initial=np.array(initial, dtype=np.float64),
-                point=builder.ops, do_step=tuple(range(len(names))),
+                point=point, do_step=tuple(i for i in range(len(names)) if i not in fast),
                 record=np.array(record, dtype=np.int64),
                 record_names=[f"{i}.{v}" for i, v in system.record], record_units=record_units,
                 start=float(system.start), step=float(system.step), n_steps=int(system.n_steps),
-                divergence_bound=float(system.divergence_bound), warnings=warned)
+                divergence_bound=float(system.divergence_bound), warnings=warned, groups=groups)
 
 
 def jacobi_warning(system, loops) -> str:

@@ -19,7 +19,7 @@ from .paths import fmus_dir
 from .spec import component_names, load_spec, violation
 
 SIMULATION_KEYS = ("start", "stop", "step", "method", "loop_tolerance", "loop_max_iterations",
-                   "divergence_bound")
+                   "divergence_bound", "substeps")
 #: The top-level keys of a system config and the keys of its small tables (grid, optimize and
 #: environment_family are read by orchestrator.case; experiment by orchestrator.experiment,
 #: which checks the keys of each of its ``[[experiment.design]]`` entries; compare by
@@ -33,9 +33,10 @@ TOP_LEVEL_KEYS = ("simulation", "components", "connections", "record", "output",
 #: a limit in its ``[limits]`` table (docs/orchestrator.md, "Limits"). ``steps``: communication
 #: steps of a run; ``record_mb``: the recorded rows in memory (MB); ``cost_points``: grid
 #: frequencies x environment family members the cost ``J`` is evaluated at; ``swarm_evaluations``:
-#: ``optimize.swarm x iterations x restarts``.
+#: ``optimize.swarm x iterations x restarts``; ``substeps``: the substeps of a multi-rate run's
+#: fastest instance, ``steps x n`` (``[simulation.substeps]``).
 LIMITS = {"steps": 10_000_000, "record_mb": 4_000, "cost_points": 1_000_000,
-          "swarm_evaluations": 1_000_000}
+          "swarm_evaluations": 1_000_000, "substeps": 10_000_000}
 TABLE_KEYS = {"record": ("signals",), "output": ("dir",), "export": ("inputs", "outputs", "parameters"),
               "grid": ("kind", "w_min", "w_max", "n"),
               "optimize": ("class", "bounds", "b_max", "seed", "swarm", "iterations", "restarts"),
@@ -202,6 +203,10 @@ class System:
     warnings: list = field(default_factory=list)
     divergence_bound: float = DIVERGENCE_BOUND
     export: Export | None = None
+    #: ``[simulation.substeps]``: the fast groups, each ``(n, instance names in config order)``,
+    #: stepped at ``step / n`` between the communication points (docs/orchestrator.md,
+    #: "Multi-rate plans"); empty: every instance at ``step``.
+    fast_groups: list = field(default_factory=list)
 
     @property
     def sources(self) -> dict:
@@ -452,6 +457,57 @@ def _simulation(doc: Document) -> tuple:
                                 why=" (Newton converges in a few iterations or not at all)")
     bound = doc.number("simulation.divergence_bound", DIVERGENCE_BOUND, positive=True)
     return start, stop, step, n_steps, method, tolerance, max_iterations, bound
+
+
+def _fast_groups(doc: Document, components: dict, connections: list, n_steps: int,
+                 method: str) -> list:
+    """``[simulation.substeps]`` (``instance = n``) as fast groups ``(n, names)``: the instances
+    of one ``n > 1`` that are connected to each other (directly or through each other), in
+    config order. Connected instances with two different ``n > 1`` are refused: each group
+    runs its substeps on its own, so they would have no common substep to exchange at."""
+    table = doc.table("simulation.substeps")
+    if not table:
+        return []
+    if method == "jacobi":
+        raise doc.error("simulation.method = \"jacobi\" has no multi-rate plan (its point reads every "
+                        "output before setting any input; a substep would not be consistent).",
+                        "simulation.substeps", "use method = \"gauss-seidel\" (the default), or "
+                        "remove [simulation.substeps].")
+    rate = {}
+    for name in table:
+        key = f"simulation.substeps.{name}"
+        if name not in components:
+            raise doc.error(f"unknown instance {name!r}.", key,
+                            f"name an instance of the config: {', '.join(components)}.")
+        rate[name] = doc.number(key, integer=True, minimum=1)
+        doc.within_limit("substeps", LIMITS["substeps"], n_steps * rate[name], key,
+                         f"the substeps of {name}, (stop - start) / step x {rate[name]}",
+                         "use a smaller n, a shorter run or a longer simulation.step")
+    fast = {name: n for name, n in rate.items() if n > 1}
+    neighbours = {name: set() for name in fast}
+    for c in connections:
+        a, b = c.source[0], c.target[0]
+        if a in fast and b in fast and a != b:
+            if fast[a] != fast[b]:
+                raise doc.error(f"{b} (n = {fast[b]}) and {a} (n = {fast[a]}) are connected "
+                                f"({c.text!r}) but substepped at different rates.",
+                                f"simulation.substeps.{b}",
+                                f"give connected instances the same n (e.g. {b} = {fast[a]}): a "
+                                "fast group is stepped together, at one substep.")
+            neighbours[a].add(b)
+            neighbours[b].add(a)
+    groups, seen = [], set()
+    for name in components:
+        if name not in fast or name in seen:
+            continue
+        members, stack = {name}, [name]
+        while stack:
+            for other in neighbours[stack.pop()] - members:
+                members.add(other)
+                stack.append(other)
+        seen |= members
+        groups.append((fast[name], tuple(n for n in components if n in members)))
+    return groups
 
 
 def _record(doc: Document, components: dict, connections: list) -> list:
@@ -728,7 +784,8 @@ def system_from_document(doc: Document) -> System:
         raise doc.error("must be a path string.", "output.dir", 'write dir = "out/section5".')
     system = System(doc, components, connections, start, stop, step, n_steps, method, tolerance,
                     max_iterations, record, Path(out) if out else None, divergence_bound=bound,
-                    export=_export(doc, components, connections, record))
+                    export=_export(doc, components, connections, record),
+                    fast_groups=_fast_groups(doc, components, connections, n_steps, method))
     _check_record_size(doc, system)
     connected = {c.target for c in connections}
     for comp in components.values():

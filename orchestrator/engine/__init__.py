@@ -53,19 +53,24 @@ class _Loop(Structure):
                 ("computed", c_int64), ("max_iterations", c_int64), ("tolerance", c_double)]
 
 
+class _Group(Structure):
+    _fields_ = [(name, c_int64) for name in ("n", "first_op", "n_ops", "first_step", "n_step")]
+
+
 class _Plan(Structure):
     _fields_ = [(name, c_int64) for name in ("n_instances", "n_point", "n_loops", "n_do_step",
                                              "n_record", "n_slots", "n_steps")] + [
         ("instances", POINTER(_Instance)), ("ops", POINTER(_Op)), ("loops", POINTER(_Loop)),
         ("vrs", POINTER(c_uint)), ("slots", POINTER(c_int64)), ("do_step", POINTER(c_int64)),
         ("record", POINTER(c_int64)), ("start", c_double), ("step", c_double),
-        ("perturbation", c_double), ("stall_ratio", c_double), ("bound", c_double)]
+        ("perturbation", c_double), ("stall_ratio", c_double), ("bound", c_double),
+        ("n_groups", c_int64), ("groups", POINTER(_Group)), ("group_steps", POINTER(c_int64))]
 
 
 class _Error(Structure):
     _fields_ = [(name, c_int64) for name in ("code", "instance", "loop", "status", "iterations")] + [
         ("time", c_double), ("residual", c_double), ("function", c_int64), ("step", c_int64),
-        ("op", c_int64), ("position", c_int64), ("value", c_double)]
+        ("op", c_int64), ("position", c_int64), ("value", c_double), ("substep", c_int64)]
 
 
 class _LoopStats(Structure):
@@ -103,14 +108,27 @@ class Tables:
 
     def __init__(self, plan: Plan):
         self.ops, self.loops, self.vrs, self.slots = [], [], [], []
-        loop_ops, point = [], []
-        for op in plan.point:
-            if isinstance(op, SolveLoop):
-                point.append((OP_LOOP, 0, 0, len(loop_ops)))
-                loop_ops.append(op)
-            else:
-                point.append(self._call(op))
-        self.ops.extend(point)
+        loop_ops = []
+
+        def flat(point):
+            out = []
+            for op in point:
+                if isinstance(op, SolveLoop):
+                    out.append((OP_LOOP, 0, 0, len(loop_ops)))
+                    loop_ops.append(op)
+                else:
+                    out.append(self._call(op))
+            return out
+
+        self.ops.extend(flat(plan.point))
+        self.n_point = len(self.ops)
+        self.groups, self.group_steps = [], []  # (n, first_op, n_ops, first_step, n_step)
+        for group in plan.groups:
+            first = len(self.ops)
+            self.ops.extend(flat(group.point))
+            self.groups.append((group.n, first, len(self.ops) - first, len(self.group_steps),
+                                len(group.do_step)))
+            self.group_steps.extend(group.do_step)
         tears = []
         for op in loop_ops:
             first = len(self.ops)
@@ -124,7 +142,6 @@ class Tables:
             self.loops.append((first, n_ops, len(op.unknowns), unknowns, computed,
                                op.max_iterations, op.tolerance))
         self.loop_ops = loop_ops
-        self.n_point = len(point)
 
     def _call(self, op) -> tuple:
         if len(op.vrs) != len(op.slots):
@@ -144,9 +161,11 @@ class Tables:
         slots = [*self.slots, *(int(s) for s in plan.record)]
         if any(not 0 <= s < n for s in slots):
             raise ValueError(f"inconsistent plan: a slot index outside 0 .. {n - 1}")
-        instances = [*plan.do_step, *(op[1] for op in self.ops if op[0] != OP_LOOP)]
+        instances = [*plan.do_step, *self.group_steps, *(op[1] for op in self.ops if op[0] != OP_LOOP)]
         if any(not 0 <= i < count for i in instances):
             raise ValueError(f"inconsistent plan: an instance index outside 0 .. {count - 1}")
+        if any(n < 1 for n, *_ in self.groups):
+            raise ValueError("inconsistent plan: a fast group with fewer than 1 substep")
         for op in self.loop_ops:
             if not op.unknowns or len(op.unknowns) != len(op.computed):
                 raise ValueError(f"inconsistent plan: the loop through {', '.join(op.signals)} has "
@@ -164,21 +183,23 @@ class Tables:
             _array(_Instance, instances), _array(_Op, [_Op(*o) for o in self.ops]),
             _array(_Loop, [_Loop(*lp) for lp in self.loops]), _array(c_uint, self.vrs),
             _array(c_int64, self.slots), _array(c_int64, plan.do_step),
-            _array(c_int64, (int(s) for s in plan.record))]
+            _array(c_int64, (int(s) for s in plan.record)),
+            _array(_Group, [_Group(*g) for g in self.groups]), _array(c_int64, self.group_steps)]
         return _Plan(len(instances), self.n_point, len(self.loops), len(plan.do_step),
-                     len(plan.record), plan.n_slots, plan.n_steps, *self.keep,
+                     len(plan.record), plan.n_slots, plan.n_steps, *self.keep[:7],
                      float(plan.start), float(plan.step), PERTURBATION, STALL_RATIO,
-                     float(plan.divergence_bound))
+                     float(plan.divergence_bound), len(self.groups), *self.keep[7:])
 
 
 def _error(plan: Plan, tables: Tables, error: _Error) -> Exception:
     """The exception the Python master raises for the same failure."""
     from fmpy.fmi1 import FMICallException
 
+    substep = error.substep if error.substep >= 0 else None
     if error.code == ENGINE_SIGNAL:
         _, instance, _, offset = tables.ops[error.op]
         return signal_error(plan, instance, tables.vrs[offset + error.position],
-                            error.function == 0, error.value, error.step, error.time)
+                            error.function == 0, error.value, error.step, error.time, substep)
     if error.code == ENGINE_FMU_ERROR:
         inst = plan.instances[error.instance]
         function = FUNCTIONS[error.function]
@@ -187,7 +208,8 @@ def _error(plan: Plan, tables: Tables, error: _Error) -> Exception:
         if error.function != 2:  # the variables of the failed Get/Set
             _, _, count, offset = tables.ops[error.op]
             names = [inst.real_names[vr] for vr in tables.vrs[offset:offset + count]]
-        return FMUError(inst.name, function, messages, error.time, error.step, error.status, names)
+        return FMUError(inst.name, function, messages, error.time, error.step, error.status, names,
+                        substep)
     op = tables.loop_ops[error.loop]
     if error.code == ENGINE_SINGULAR:
         return LoopError.singular(op.signals, error.time)

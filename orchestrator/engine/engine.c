@@ -34,6 +34,7 @@ struct Engine {
     EngineLoopStats *stats;
     int64_t next;         /* index of the next communication point to compute */
     int64_t point;        /* the communication point being computed (for errors) */
+    int64_t substep;      /* the fast group's substep being computed, -1 at the point */
     EngineError error;
 };
 
@@ -48,6 +49,7 @@ static int out_of_bound(Engine *e, const EngineOp *op, size_t k, double v, doubl
     e->error.position = (int64_t)k;
     e->error.value = v;
     e->error.step = e->point;
+    e->error.substep = e->substep;
     e->error.time = t;
     return 0;
 }
@@ -84,6 +86,7 @@ static int run_call(Engine *e, const EngineOp *op, double t) {
     e->error.op = op - p->ops;
     e->error.status = status;
     e->error.step = e->point;
+    e->error.substep = e->substep;
     e->error.time = t;
     return 0;
 }
@@ -174,6 +177,7 @@ static int jacobian(Engine *e, int64_t index, double t) {
         e->error.code = ENGINE_SINGULAR;
         e->error.loop = index;
         e->error.step = e->point;
+        e->error.substep = e->substep;
         e->error.time = t;
         return 0;
     }
@@ -198,6 +202,7 @@ static int solve_loop(Engine *e, int64_t index, double t) {
             e->error.code = ENGINE_NO_CONVERGENCE;
             e->error.loop = index;
             e->error.step = e->point;
+            e->error.substep = e->substep;
             e->error.time = t;
             e->error.residual = nu;
             e->error.iterations = it;
@@ -243,11 +248,13 @@ ENGINE_API void engine_free(Engine *e) {
 
 ENGINE_API Engine *engine_new(const EnginePlan *plan, double *values, EngineLoopStats *stats) {
     Engine *e = calloc(1, sizeof *e);
-    int64_t k, longest = 1, total = plan->n_point;
+    int64_t k, longest = 1, total = plan->n_point; /* the ops table: point, sub-points, loops' */
     if (!e) return NULL;
     e->plan = plan;
     e->values = values;
     e->stats = stats;
+    e->substep = -1;
+    for (k = 0; k < plan->n_groups; k++) total += plan->groups[k].n_ops;
     for (k = 0; k < plan->n_loops; k++) total += plan->loops[k].n_ops;
     for (k = 0; k < total; k++)
         if (plan->ops[k].kind != OP_LOOP && plan->ops[k].count > longest) longest = plan->ops[k].count;
@@ -276,38 +283,67 @@ fail:
     return NULL;
 }
 
+/* run ops[first .. first + count - 1] at time t (a point or a fast group's sub-point) */
+static int run_ops(Engine *e, int64_t first, int64_t count, double t) {
+    int64_t i;
+    for (i = first; i < first + count; i++) {
+        const EngineOp *op = &e->plan->ops[i];
+        int ok = op->kind == OP_LOOP ? solve_loop(e, op->offset, t) : run_call(e, op, t);
+        if (!ok) return 0;
+    }
+    return 1;
+}
+
+/* fmi2DoStep(t, h) of the instances list[0 .. count-1] of communication point k, in order */
+static int do_steps(Engine *e, const int64_t *list, int64_t count, int64_t k, double t, double h) {
+    int64_t i;
+    for (i = 0; i < count; i++) {
+        const EngineInstance *inst = &e->plan->instances[list[i]];
+        fmi2Status status = inst->do_step(inst->component, t, h, fmi2True);
+        if (status != fmi2OK && status != fmi2Warning) {
+            e->error.code = ENGINE_FMU_ERROR;
+            e->error.instance = list[i];
+            e->error.function = 2;
+            e->error.status = status;
+            e->error.step = k;
+            e->error.substep = e->substep;
+            e->error.time = t;
+            return 0;
+        }
+    }
+    return 1;
+}
+
 ENGINE_API int64_t engine_point(Engine *e, int64_t k) {
     const EnginePlan *p = e->plan;
     double t = p->start + (double)k * p->step;
-    int64_t i;
     if (e->error.code != ENGINE_OK) return e->error.code;
     e->point = k;
-    for (i = 0; i < p->n_point; i++) {
-        const EngineOp *op = &p->ops[i];
-        int ok = op->kind == OP_LOOP ? solve_loop(e, op->offset, t) : run_call(e, op, t);
-        if (!ok) return e->error.code;
-    }
+    e->substep = -1;
+    if (!run_ops(e, 0, p->n_point, t)) return e->error.code;
     return ENGINE_OK;
 }
 
 ENGINE_API int64_t engine_step(Engine *e, int64_t k) {
     const EnginePlan *p = e->plan;
     double t = p->start + (double)k * p->step;
-    int64_t i;
+    int64_t g, j;
     if (e->error.code != ENGINE_OK) return e->error.code;
-    for (i = 0; i < p->n_do_step; i++) {
-        const EngineInstance *inst = &p->instances[p->do_step[i]];
-        fmi2Status status = inst->do_step(inst->component, t, p->step, fmi2True);
-        if (status != fmi2OK && status != fmi2Warning) {
-            e->error.code = ENGINE_FMU_ERROR;
-            e->error.instance = p->do_step[i];
-            e->error.function = 2;
-            e->error.status = status;
-            e->error.step = k;
-            e->error.time = t;
-            return e->error.code;
+    e->point = k;
+    e->substep = -1;
+    if (!do_steps(e, p->do_step, p->n_do_step, k, t, p->step)) return e->error.code;
+    for (g = 0; g < p->n_groups; g++) { /* orchestrator/plan.py, "Multi-rate" */
+        const EngineGroup *group = &p->groups[g];
+        double h = p->step / (double)group->n;
+        for (j = 0; j < group->n; j++) {
+            double tj = t + (double)j * h;
+            e->substep = j;
+            if (j > 0 && !run_ops(e, group->first_op, group->n_ops, tj)) return e->error.code;
+            if (!do_steps(e, p->group_steps + group->first_step, group->n_step, k, tj, h))
+                return e->error.code;
         }
     }
+    e->substep = -1;
     return ENGINE_OK;
 }
 

@@ -48,6 +48,13 @@ typedef struct {
     double tolerance;
 } EngineLoop;
 
+/* A fast group (orchestrator/plan.py, "Multi-rate"): n substeps of step / n after each point;
+ * its sub-point is ops[first_op .. first_op + n_ops - 1] (run before substeps 1 .. n-1), its
+ * instances group_steps[first_step .. first_step + n_step - 1], stepped in that order. */
+typedef struct {
+    int64_t n, first_op, n_ops, first_step, n_step;
+} EngineGroup;
+
 typedef struct {
     int64_t n_instances, n_point, n_loops, n_do_step, n_record, n_slots, n_steps;
     const EngineInstance *instances;
@@ -60,6 +67,9 @@ typedef struct {
     double start, step;
     double perturbation, stall_ratio; /* Newton settings: PERTURBATION, STALL_RATIO of plan.py */
     double bound;                     /* plan.divergence_bound: every Get/Set value within it */
+    int64_t n_groups;                 /* plan.groups: 0 for a single-rate plan */
+    const EngineGroup *groups;
+    const int64_t *group_steps;       /* the instances of the groups, group after group */
 } EnginePlan;
 
 /* What stopped a run (code != ENGINE_OK), and the loop statistics. */
@@ -71,6 +81,7 @@ typedef struct {
     int64_t op;       /* Get/Set failures: index of the op in EnginePlan.ops */
     int64_t position; /* ENGINE_SIGNAL: index of the value in the op; value: the value */
     double value;
+    int64_t substep;  /* j in a fast group's substep (time is then t_kj), else -1 */
 } EngineError;
 
 typedef struct {
@@ -92,8 +103,9 @@ ENGINE_API void engine_free(Engine *e);
  * error every call returns it again. */
 ENGINE_API int64_t engine_point(Engine *e, int64_t k);
 
-/* Step every instance of plan.do_step from communication point k by plan.step, in order;
- * a status other than fmi2OK/fmi2Warning is ENGINE_FMU_ERROR. */
+/* Step every instance of plan.do_step from communication point k by plan.step, in order, then
+ * each fast group n substeps of step / n (its sub-point before substeps 1 .. n-1); a status
+ * other than fmi2OK/fmi2Warning is ENGINE_FMU_ERROR, a sub-point fails as engine_point. */
 ENGINE_API int64_t engine_step(Engine *e, int64_t k);
 
 /* Compute communication points next .. until-1: each point (engine_point), its record row
