@@ -27,7 +27,8 @@
  * - model_outputs: forward the system's inputs that changed, run the communication point
  *   (engine_point: every signal consistent, loops solved) and copy the outputs.
  * - model_step: the step must be a whole multiple n of the plan's step; the nested FMUs step n
- *   times (engine_step; between sub-steps the point is run again with the inputs held).
+ *   times (engine_step; between sub-steps the point is run again with the inputs held; a fast
+ *   group of a multi-rate plan makes its own substeps inside each engine_step, plan.py).
  * - model_free: terminate, free and unload the nested FMUs.
  */
 #define _GNU_SOURCE
@@ -46,7 +47,7 @@
 
 #define PLAN_FILE "system.plan"
 #define PLAN_MAGIC "telecosim-system-plan"
-#define PLAN_VERSION 2
+#define PLAN_VERSION 3 /* 3: the fast groups of a multi-rate plan */
 
 /* one nested FMU instance */
 typedef struct {
@@ -110,6 +111,8 @@ typedef struct System {
     char **vr_names; /* the variable of each vrs entry, for the fault messages */
     int64_t n_vrs;
     int64_t *slots, *do_step, *n_signals;
+    EngineGroup *groups;   /* the fast groups (read_groups) */
+    int64_t *group_steps;
     char ***signals; /* the signals of each loop, for its messages */
     double *initial, *values_now;
     EngineLoopStats *stats;
@@ -230,6 +233,44 @@ static int check_instance(Reader *r, System *s, int64_t instance) {
     return bad_plan(r, "an instance index is out of range");
 }
 
+/* "groups N", then per group "n first_op n_ops steps COUNT instance..." (the fast groups of
+ * orchestrator/plan.py, "Multi-rate"): every field range-checked; the ops table must be the
+ * point's ops, the groups' sub-points and the loops' sub-ops, nothing else. */
+static int read_groups(System *s, Reader *r, int64_t n_ops) {
+    EnginePlan *p = &s->plan;
+    int64_t k, j, used = p->n_point, total = 0;
+    if (!read_count(r, "groups", &p->n_groups) || !ALLOC(s->groups, p->n_groups)) return 0;
+    for (k = 0; k < p->n_groups; k++) {
+        EngineGroup *g = &s->groups[k];
+        if (!read_int(r, &g->n) || !read_int(r, &g->first_op) || !read_int(r, &g->n_ops) ||
+            !read_count(r, "steps", &g->n_step))
+            return 0;
+        if (g->n < 1 || g->n > 100000000) return bad_plan(r, "a group's substeps are out of range");
+        if (g->first_op != used || g->n_ops < 0 || g->n_ops > n_ops - used)
+            return bad_plan(r, "a group's operations are out of range");
+        used += g->n_ops;
+        g->first_step = total;
+        total += g->n_step;
+        if (total > 100000000) return bad_plan(r, "a count is out of range");
+        {
+            int64_t *grown = realloc(s->group_steps, (size_t)(total ? total : 1) * sizeof *grown);
+            if (!grown) return 0;
+            s->group_steps = grown;
+        }
+        for (j = g->first_step; j < total; j++)
+            if (!read_int(r, &s->group_steps[j]) || !check_instance(r, s, s->group_steps[j])) return 0;
+    }
+    for (k = 0; k < p->n_loops; k++) {
+        if (s->loops[k].n_ops < 0 || s->loops[k].n_ops > n_ops - used)
+            return bad_plan(r, "the operations do not add up");
+        used += s->loops[k].n_ops;
+    }
+    if (used != n_ops) return bad_plan(r, "the operations do not add up");
+    p->groups = s->groups;
+    p->group_steps = s->group_steps;
+    return 1;
+}
+
 static int read_plan(System *s, Reader *r) {
     int64_t version, k, j, n_ops, n_vrs, n_slots_table, n_do_step;
     EnginePlan *p = &s->plan;
@@ -315,6 +356,7 @@ static int read_plan(System *s, Reader *r) {
             return bad_plan(r, "a loop is out of range");
     }
     if (p->n_point < 0 || p->n_point > n_ops) return bad_plan(r, "the point is out of range");
+    if (!read_groups(s, r, n_ops)) return 0;
     if (!read_count(r, "parameters", &s->n_parameters) || !ALLOC(s->parameters, s->n_parameters)) return 0;
     for (k = 0; k < s->n_parameters; k++) {
         Parameter *q = &s->parameters[k];
@@ -596,7 +638,7 @@ static void free_system(System *s) {
     free(s->nested); free(s->values); free(s->parameters); free(s->inputs);
     free(s->input_vr); free(s->output_vr); free(s->output_slot); free(s->forwarded);
     free(s->instances); free(s->ops); free(s->loops); free(s->vrs); free(s->slots);
-    free(s->do_step); free(s->n_signals); free(s->signals); free(s->initial); free(s->values_now);
+    free(s->do_step); free(s->groups); free(s->group_steps); free(s->n_signals); free(s->signals); free(s->initial); free(s->values_now);
     free(s->stats);
     free(s);
 }
@@ -730,29 +772,33 @@ static void op_variables(const System *s, const EngineError *e, char *out, size_
 static int engine_failed(Component *c, System *s) {
     static const char *functions[] = {"fmi2GetReal", "fmi2SetReal", "fmi2DoStep"};
     EngineError e;
+    char at[96]; /* "at step K (t = T s)", ", substep J" in a fast group's substep (plan.py) */
     engine_error(s->engine, &e);
+    if (e.substep >= 0)
+        snprintf(at, sizeof at, "at step %lld, substep %lld (t = %.6g s)", (long long)e.step,
+                 (long long)e.substep, e.time);
+    else
+        snprintf(at, sizeof at, "at step %lld (t = %.6g s)", (long long)e.step, e.time);
     if (e.code == ENGINE_FMU_ERROR) {
         char variables[512];
         op_variables(s, &e, variables, sizeof variables);
         if (e.status == fmi2Fatal) s->nested[e.instance].fatal = 1;
-        log_error(c, "instance '%s': %s returned %s%s at step %lld (t = %.6g s)",
-                  s->nested[e.instance].name, functions[e.function], status_name((fmi2Status)e.status),
-                  variables, (long long)e.step, e.time);
+        log_error(c, "instance '%s': %s returned %s%s %s", s->nested[e.instance].name,
+                  functions[e.function], status_name((fmi2Status)e.status), variables, at);
     } else if (e.code == ENGINE_SIGNAL) {
         const EngineOp *op = &s->ops[e.op];
         const char *instance = s->nested[e.instance].name, *variable = s->vr_names[op->offset + e.position];
         int output = e.function == 0;
         if (isfinite(e.value))
-            log_error(c, "%s %s.%s = %.17g at step %lld (t = %.6g s): |%s| exceeds "
-                      "simulation.divergence_bound = %g: the loop diverges", output ? "output" : "input",
-                      instance, variable, e.value, (long long)e.step, e.time, variable, s->plan.bound);
+            log_error(c, "%s %s.%s = %.17g %s: |%s| exceeds simulation.divergence_bound = %g: the "
+                      "loop diverges", output ? "output" : "input", instance, variable, e.value, at,
+                      variable, s->plan.bound);
         else if (output)
-            log_error(c, "output %s.%s = %g at step %lld (t = %.6g s): a non-finite value reached a "
-                      "port (the FMU '%s' produced it)", instance, variable, e.value, (long long)e.step,
-                      e.time, instance);
+            log_error(c, "output %s.%s = %g %s: a non-finite value reached a port (the FMU '%s' "
+                      "produced it)", instance, variable, e.value, at, instance);
         else
-            log_error(c, "input %s.%s = %g at step %lld (t = %.6g s): a non-finite value was to be set",
-                      instance, variable, e.value, (long long)e.step, e.time);
+            log_error(c, "input %s.%s = %g %s: a non-finite value was to be set", instance, variable,
+                      e.value, at);
     } else {
         char signals[512] = "";
         size_t used = 0;
