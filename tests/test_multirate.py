@@ -1,0 +1,169 @@
+"""Multi-rate plans ([simulation.substeps], orchestrator/plan.py "Multi-rate"): validation, the
+two masters bit for bit, the substep semantics against single-rate runs, faults in a substep."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from orchestrator.config import ConfigError
+from orchestrator.engine import run_plan
+from orchestrator.master import run as python_run
+from orchestrator.paths import CONFIGS_DIR
+from orchestrator.plan import SignalError, SolveLoop, make_plan
+from orchestrator.simulate import SimulationError, load, simulate
+from orchestrator.system import ConfigWarning, load_system
+
+EYE = CONFIGS_DIR / "eye_surgery.toml"
+FAST = ["simulation.substeps.human=10", "simulation.substeps.hsi=10"]
+SHORT = ["simulation.stop=0.3"]
+
+
+def plan_of(config, overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        return make_plan(load_system(config, overrides) if not isinstance(config, dict)
+                         else load(config, overrides))
+
+
+def run_with(plan, runner):
+    plan.instantiate()
+    try:
+        return runner(plan, progress=False)
+    finally:
+        plan.free()
+
+
+def test_the_hand_and_the_device_form_one_fast_group_with_its_own_loop():
+    plan = plan_of(EYE, [*SHORT, *FAST])
+    names = [inst.name for inst in plan.instances]
+    group, = plan.groups
+    assert group.n == 10 and [names[i] for i in group.do_step] == ["human", "hsi"]
+    assert [names[i] for i in plan.do_step] == ["scattering_l", "channel", "scattering_r",
+                                                 "teleoperator", "environment"]
+    # the trapezoidal device feeds its force through: the hand and the device are a loop of their own
+    loop, = group.point
+    assert isinstance(loop, SolveLoop)
+    assert set(loop.signals) == {"human.f_h", "hsi.x_m", "hsi.xdot_m"}
+    # nothing from outside the group is set in a substep (the zero-order hold)
+    inside = {names.index("human"), names.index("hsi")}
+    assert {op.instance for op in loop.ops} <= inside
+
+
+@pytest.mark.parametrize("overrides", [
+    [],                                                   # the hand-device loop in the substeps
+    ['components.hsi.scheme="zoh"'],                      # no loop: the hand acts on the state
+    ["simulation.substeps.human=3", "simulation.substeps.hsi=3",
+     "simulation.substeps.environment=7", "simulation.substeps.teleoperator=7"],  # two groups
+], ids=["trapezoid", "zoh", "two-groups"])
+def test_compiled_equals_python_master_exactly(fmus, overrides):
+    plan = plan_of(EYE, [*SHORT, *FAST, *overrides])
+    expected, actual = run_with(plan, python_run), run_with(plan, run_plan)
+    assert expected.error is None and actual.error is None
+    assert actual.data.tobytes() == expected.data.tobytes()
+    assert actual.stats == expected.stats
+    # the group's loop is solved at each of the 9 later substeps of every step
+    if not overrides:
+        assert expected.stats["loops"][1]["newton_iterations"] >= 9 * plan.n_steps
+
+
+def test_n_equal_to_one_everywhere_is_the_single_rate_plan(fmus):
+    single = plan_of(EYE, SHORT)
+    ones = plan_of(EYE, [*SHORT, "simulation.substeps.human=1", "simulation.substeps.hsi=1"])
+    assert ones.groups == [] and ones.point == single.point and ones.do_step == single.do_step
+    assert run_with(ones, run_plan).data.tobytes() == run_with(single, run_plan).data.tobytes()
+
+
+# the hand and the device alone, pushed by a constant force f_m: nothing outside the group
+# changes, so the zero-order hold is exact and n substeps of h/n are a single-rate run at h/n
+# (the device's outputs depend on f_h in its ModelStructure, so hand and device are a loop; its
+# Newton solve is taken to 1e-14 so that the two runs' solves, from different Jacobians, agree
+# to rounding rather than to the default loop_tolerance of 1e-10)
+GROUP = {"simulation": {"stop": 0.2, "step": 0.001, "loop_tolerance": 1e-14},
+         "components": {"human": {"fmu": "Human", "profile": "sine", "amplitude": 0.01,
+                                  "frequency": 40.0},
+                        "hsi": {"fmu": "HSI", "f_m": 3.0}},
+         "connections": ["human.f_h -> hsi.f_h", "hsi.x_m -> human.x_m",
+                         "hsi.xdot_m -> human.xdot_m"],
+         "record": {"signals": ["hsi.x_m", "hsi.xdot_m", "human.f_h"]}}
+
+
+def group_config(n, scheme="trapezoid", profile="sine", **simulation):
+    config = {**GROUP, "simulation": {**GROUP["simulation"], **simulation}}
+    config["components"] = {"human": {**GROUP["components"]["human"], "profile": profile},
+                            "hsi": {**GROUP["components"]["hsi"], "scheme": scheme}}
+    if n:
+        config["simulation"]["substeps"] = {"human": n, "hsi": n}
+    return config
+
+
+@pytest.mark.parametrize("scheme", ["trapezoid", "zoh"])
+def test_an_isolated_group_is_the_single_rate_run_at_the_substep(fmus, scheme):
+    """Tolerance 1e-12 of each signal's peak: the two runs differ only in the rounding of the
+    substep times (t_k + j h/n against k' h/n), which the Human's sine sees, and in the loop's
+    Newton solves (1e-14); observed 1e-14."""
+    n = 10
+    multi = simulate(group_config(n, scheme), progress=False)
+    single = simulate(group_config(0, scheme, step=0.001 / n), progress=False)
+    assert len(multi.times) == 201 and len(single.times) == 2001
+    for name in multi.names:
+        reference = single[name][::n]
+        assert np.max(np.abs(multi[name] - reference)) <= 1e-12 * np.max(np.abs(reference)), name
+    # and it is not the single-rate run at h (the substeps do change the result)
+    coarse = simulate(group_config(0, scheme), progress=False)
+    assert np.max(np.abs(coarse["human.f_h"] - multi["human.f_h"])) > 1e-6
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_a_signal_out_of_bounds_in_a_substep_names_the_substep_and_its_time(fmus, engine):
+    """The hand holds still (x_d = 0) against f_m = 3 N: its force grows from 0 towards 3 N and
+    first exceeds the bound between two communication points. The error names that substep,
+    as the single-rate run at h/n finds it (the index of its first |f_h| > bound is k n + j)."""
+    n, bound = 10, 2.5
+    single = simulate(group_config(0, "zoh", "constant", step=0.001 / n), progress=False)
+    first = int(np.argmax(np.abs(single["human.f_h"]) > bound))
+    k, j = divmod(first, n)
+    assert j > 0  # (the case tests a substep, not a communication point)
+    with pytest.raises(SimulationError) as info:
+        simulate(group_config(n, "zoh", "constant", divergence_bound=bound), engine=engine,
+                 progress=False)
+    error = info.value.result.error
+    assert isinstance(error, SignalError) and (error.instance, error.variable) == ("human", "f_h")
+    assert (error.step, error.substep) == (k, j)
+    assert error.time == pytest.approx(single.times[first], abs=1e-15)
+    assert f"at step {k}, substep {j} (t = {single.times[first]:.6g} s)" in str(error)
+    assert len(info.value.result.times) == k + 1  # row k was recorded before its substeps
+    assert error.details()["substep"] == j
+
+
+def _config_text(tmp_path, table):
+    text = EYE.read_text().replace("[components.human]", f"{table}\n\n[components.human]", 1)
+    path = tmp_path / "eye.toml"
+    path.write_text(text)
+    return path, text
+
+
+@pytest.mark.parametrize("table, key, message", [
+    ("[simulation.substeps]\nhand = 10", "simulation.substeps.hand", "unknown instance 'hand'"),
+    ("[simulation.substeps]\nhsi = 0", "simulation.substeps.hsi", "must be >= 1"),
+    ("[simulation.substeps]\nhsi = 2.5", "simulation.substeps.hsi", "must be an integer"),
+    ("[simulation.substeps]\nhsi = true", "simulation.substeps.hsi", "must be a number"),
+    ("[simulation.substeps]\nhuman = 10\nhsi = 5", "simulation.substeps.hsi",
+     "substepped at different rates"),
+    ("[simulation.substeps]\nhsi = 100000", "simulation.substeps.hsi", "limits.substeps"),
+], ids=["unknown", "zero", "fraction", "boolean", "different-rates", "limit"])
+def test_a_bad_substeps_table_is_a_config_error_with_its_line_and_fix(tmp_path, table, key, message):
+    path, text = _config_text(tmp_path, table)
+    with pytest.raises(ConfigError, match=message) as info:
+        load_system(path)
+    error = info.value
+    assert error.key == key and error.fix and error.path == path
+    name = key.split(".")[-1]
+    line = next(n for n, row in enumerate(text.splitlines(), 1) if row.startswith(f"{name} = "))
+    assert error.line == line
+
+
+def test_jacobi_has_no_multi_rate_plan():
+    with pytest.raises(ConfigError, match="jacobi") as info:
+        load_system(EYE, [*FAST, 'simulation.method="jacobi"'])
+    assert info.value.key == "simulation.substeps" and "gauss-seidel" in info.value.fix
