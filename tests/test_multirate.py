@@ -167,3 +167,55 @@ def test_jacobi_has_no_multi_rate_plan():
     with pytest.raises(ConfigError, match="jacobi") as info:
         load_system(EYE, [*FAST, 'simulation.method="jacobi"'])
     assert info.value.key == "simulation.substeps" and "gauss-seidel" in info.value.fix
+
+
+# ---------------------------------------------------------------- the sampled loop
+
+W_HAND = 30.0  # rad/s
+SINE = ['components.human.profile="sine"', f"components.human.frequency={W_HAND}",
+        "components.human.amplitude=0.001"]
+
+
+def sine_inputs(loop, times):
+    """The Human's intended motion at every communication point and every substep."""
+    n = loop.substeps.get("human", 1)
+    inputs = {}
+    for j in range(n):
+        t = times + j * (loop.h / n)
+        tag = f"@{j}" if j else ""
+        x = 0.001 * np.sin(W_HAND * t)
+        inputs |= {f"human.x_d{tag}": x, f"human.xdot_d{tag}": 0.001 * W_HAND * np.cos(W_HAND * t),
+                   f"human.xddot_d{tag}": -W_HAND ** 2 * x}
+    return inputs
+
+
+@pytest.mark.parametrize("overrides", [
+    [],
+    ['components.hsi.scheme="zoh"'],
+    ["components.human.m_h=0.05", "components.hsi.x0=0.001", "components.hsi.v0=0.01"],
+    ["simulation.substeps.environment=7", "simulation.substeps.teleoperator=7"],
+], ids=["trapezoid", "zoh", "hand-mass", "two-groups"])
+def test_the_sampled_loop_reproduces_a_multirate_cosimulation(fmus, overrides):
+    """As tests/test_analysis_sampled.py for the single-rate plan, and with its tolerance: both
+    compute the same linear recursion, up to rounding and the Newton solves, which stop at a
+    residual <= loop_tolerance (1e-10) relative to 1 + |tear|: 1e-9 of each signal's peak."""
+    from orchestrator.analysis.sampled import sampled_loop
+
+    overrides = [*SHORT, *FAST, *SINE, *overrides]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        loop = sampled_loop(load_system(EYE, overrides))
+    record = ",".join(f'"{name}"' for name in loop.output_names)
+    result = simulate(EYE, [*overrides, f"record.signals=[{record}]"], progress=False)
+    model = loop.simulate(sine_inputs(loop, result["time"]))
+    for j, name in enumerate(loop.output_names):
+        reference = result[name]
+        assert np.max(np.abs(model[:, j] - reference)) <= 1e-9 * np.max(np.abs(reference)), name
+    # and the single-rate model does not (the substeps change the loop by more than that)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        single = sampled_loop(load_system(EYE, [*SHORT, *SINE, *overrides[len(SHORT) + len(FAST) + len(SINE):]]))
+    if not overrides[-1].startswith("simulation.substeps"):
+        other = single.simulate(sine_inputs(single, result["time"]))
+        column = loop.output_names.index("hsi.xdot_m")
+        assert np.max(np.abs(other[:, column] - result["hsi.xdot_m"])) > 1e-6 * np.max(np.abs(result["hsi.xdot_m"]))

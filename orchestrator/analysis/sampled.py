@@ -30,7 +30,7 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -136,6 +136,11 @@ class SampledLoop:
         0 for the sources.
     positions : list of int
         Indices of the position states (integrals of a velocity).
+    substeps : dict
+        ``{instance: n}`` of the fast groups (``[simulation.substeps]``): their blocks step at
+        ``h/n`` and the maps above span the ``n`` substeps of each step; a fast block's source
+        ``name`` is then sampled at every substep, ``name`` at ``t_k`` and ``name@j`` at
+        ``t_k + j h/n`` (``j = 1 .. n-1``), each an input of its own.
     """
 
     A: np.ndarray
@@ -150,6 +155,7 @@ class SampledLoop:
     output_names: list
     input_values: np.ndarray
     positions: list
+    substeps: dict = field(default_factory=dict)
 
     def drift_basis(self) -> np.ndarray:
         """Orthonormal basis (columns) of the drift modes: the fixed points ``A v = v``.
@@ -236,6 +242,9 @@ class SampledLoop:
     def frequency_response(self, input: str, output: str, w) -> np.ndarray:
         """The exact FRF ``C (zI - A)^-1 B + D`` at ``z = exp(j w h)`` from one input to one output.
 
+        A fast block's source (:attr:`substeps`) is the sinusoid at every substep: its inputs
+        ``input@j`` enter with the phase ``exp(j w j h/n)``.
+
         Parameters
         ----------
         input, output : str
@@ -248,10 +257,18 @@ class SampledLoop:
         ndarray of complex, the shape of ``w``
         """
         i, o = self.input_names.index(input), self.output_names.index(output)
-        b, c, d = self.B[:, i], self.C[o], self.D[o, i]
+        n = self.substeps.get(input.split(".")[0], 1)
+        later = [self.input_names.index(f"{input}@{j}") for j in range(1, n)
+                 if f"{input}@{j}" in self.input_names]  # a fast block's source at its substeps
         w = np.asarray(w, dtype=float)
         eye = np.eye(len(self.A))
-        out = [c @ np.linalg.solve(np.exp(1j * wk * self.h) * eye - self.A, b) + d for wk in w.ravel()]
+        out = []
+        for wk in w.ravel():
+            # the sinusoid sampled at t_k and at every later substep t_k + j h/n
+            shift = np.exp(1j * wk * self.h * np.arange(1, len(later) + 1) / n)
+            b = self.B[:, i] + self.B[:, later] @ shift
+            d = self.D[o, i] + self.D[o, later] @ shift
+            out.append(self.C[o] @ np.linalg.solve(np.exp(1j * wk * self.h) * eye - self.A, b) + d)
         return np.array(out, dtype=complex).reshape(w.shape)
 
     def exogenous(self, inputs, n_points: int | None = None) -> np.ndarray:
@@ -775,7 +792,10 @@ def sampled_loop(system) -> SampledLoop:
         When the algebraic loops have no unique solution.
     """
     h = float(system.step)
-    blocks = {name: block(comp, h) for name, comp in system.components.items()}
+    rate = {name: n for n, names in system.fast_groups for name in names}
+    # a fast block at its substep h/n, the master's float64 h_g (orchestrator/plan.py, "Multi-rate")
+    blocks = {name: block(comp, h / rate[name] if name in rate else h)
+              for name, comp in system.components.items()}
     passive_off = [name for name, comp in system.components.items() if comp.builtin == "TdpaChannel"]
     for name in passive_off:
         if (name, "d") in system.sources or float(system.components[name].value("d")) != 0.0:
@@ -784,10 +804,20 @@ def sampled_loop(system) -> SampledLoop:
                             "controller removes it (switching, not linear)")
     wiring = _wiring(system, blocks)
     close = _jacobi if system.method == "jacobi" else _gauss_seidel
+    later = [f"{name}.{src}@{j}" for n, names in system.fast_groups for name in names
+             for j in range(1, n) for src in blocks[name].sources]  # the sources at substeps j > 0
+    exogenous = wiring.exogenous + later
 
     def at(k: int) -> tuple:
-        parts = [b.maps(k) for b in blocks.values()]
-        return close(Maps(*(_diagonal([getattr(p, f) for p in parts]) for f in "ABFCDE")), wiring)
+        parts = [b.maps(k * rate.get(name, 1)) for name, b in blocks.items()]
+        maps = close(Maps(*(_diagonal([getattr(p, f) for p in parts]) for f in "ABFCDE")), wiring)
+        if not system.fast_groups:
+            return maps
+        A, B, C, D = maps
+        B, D = (np.hstack([m, np.zeros((len(m), len(later)))]) for m in (B, D))
+        for n, names in system.fast_groups:
+            A, B = _substeps(k, n, names, blocks, wiring, exogenous, A, B, C, D)
+        return A, B, C, D
 
     states = [f"{i}.{s}" for i, b in blocks.items() for s in b.states]
     positions = [j for j, name in enumerate(states)
@@ -798,12 +828,57 @@ def sampled_loop(system) -> SampledLoop:
         states += [f"{n}[held]" for n in held]
         x0 = np.concatenate([x0, [float(system.components[n.split(".")[0]].value(n.split(".")[1]))
                                   for n in held]])
-    settle = max((len(b.startup) for b in blocks.values()), default=0)
+    # the macro steps whose substeps meet a block's start-up maps
+    settle = max((-(-len(b.startup) // rate.get(name, 1)) for name, b in blocks.items()), default=0)
     A, B, C, D = at(settle)
     if passive_off:
         _check_first_waves(passive_off, at(0) if settle else (A, B, C, D),
                            wiring.outputs + wiring.inputs, x0)
     return SampledLoop(A=A, B=B, C=C, D=D, startup=[at(k) for k in range(settle)], x0=x0, h=h,
-                       state_names=states, input_names=wiring.exogenous,
-                       output_names=wiring.outputs + wiring.inputs, input_values=wiring.values,
-                       positions=positions)
+                       state_names=states, input_names=exogenous,
+                       output_names=wiring.outputs + wiring.inputs,
+                       input_values=np.concatenate([wiring.values, np.zeros(len(later))]),
+                       positions=positions, substeps=dict(rate))
+
+
+def _substeps(k: int, n: int, names, blocks: dict, wiring: _Wiring, exogenous: list, A, B, C, D):
+    """The rows of ``x+ = A x + B w`` of one fast group's memory after its ``n`` substeps.
+
+    On entry those rows hold substep 0 (the step of ``h/n`` from the point, made consistent by
+    ``C, D``: ``y`` and ``u`` as functions of ``x_k, w_k``). Before each substep ``j > 0`` the
+    group's own connections are made consistent (its algebraic loops solved exactly) with the
+    inputs from outside held at their values of the point (the zero-order hold), the group's
+    sources at their substep inputs ``@j``; then each block steps with its maps at the global
+    substep index ``k n + j``.
+    """
+    first, where = 0, {}
+    for name, b in blocks.items():
+        where[name] = range(first, first + len(b.states))
+        first += len(b.states)
+    rows = np.concatenate([list(where[name]) for name in names]).astype(int)
+    outs = [i for i, o in enumerate(wiring.outputs) if o.split(".")[0] in names]
+    ins = [i for i, u in enumerate(wiring.inputs) if u.split(".")[0] in names]
+    inside = wiring.P[np.ix_(ins, outs)]  # the group's own connections
+    held = np.diag((~inside.any(axis=1)).astype(float))
+    point_u = len(wiring.outputs) + np.array(ins, dtype=int)
+    hold_x, hold_w = held @ C[point_u], held @ D[point_u]  # the held inputs, from the point
+    sources = [f"{name}.{src}" for name in names for src in blocks[name].sources]
+    X, W = A[rows], B[rows]  # the group's memory after substep 0, affine in (x_k, w_k)
+    for j in range(1, n):
+        parts = [blocks[name].maps(k * n + j) for name in names]
+        m = Maps(*(_diagonal([getattr(p, f) for p in parts]) for f in "ABFCDE"))
+        pick = np.zeros((len(sources), len(exogenous)))
+        for r, src in enumerate(sources):
+            pick[r, exogenous.index(f"{src}@{j}")] = 1.0
+        loop = np.eye(len(outs)) - m.D @ inside
+        try:
+            yx = np.linalg.solve(loop, m.C @ X + m.D @ hold_x)
+            yw = np.linalg.solve(loop, m.C @ W + m.D @ hold_w + m.E @ pick)
+        except np.linalg.LinAlgError:
+            raise ValueError("the algebraic loops of a fast group are singular (no unique solution "
+                             "at a substep)") from None
+        ux, uw = inside @ yx + hold_x, inside @ yw + hold_w
+        X, W = m.A @ X + m.B @ ux, m.A @ W + m.B @ uw + m.F @ pick
+    A, B = A.copy(), B.copy()
+    A[rows], B[rows] = X, W
+    return A, B
