@@ -219,3 +219,85 @@ def test_the_sampled_loop_reproduces_a_multirate_cosimulation(fmus, overrides):
         other = single.simulate(sine_inputs(single, result["time"]))
         column = loop.output_names.index("hsi.xdot_m")
         assert np.max(np.abs(other[:, column] - result["hsi.xdot_m"])) > 1e-6 * np.max(np.abs(result["hsi.xdot_m"]))
+
+
+# The continuous hand on the device, m_d xddot = -(b_d + B_h) xdot - K_h x - f_m (x_d = 0, the
+# Human's and the HSI's defaults), discretised exactly with f_m held over the loop's step (the
+# DAC): what a multi-rate plan approaches as n grows. Its substeps hold the hand's force over
+# h/n while the device integrates exactly under it: a splitting of order 1 (local error
+# (h/n)^2, n of them per step), so the error times n tends to a constant. Observed: n err(n)
+# within 3 % of n = 20's from n = 2 on; the tests allow 10 %.
+K_H, B_H, M_D, B_D = 1000.0, 50.0, 0.5, 2.0
+ORDERS = (1, 2, 5, 10, 20)
+
+
+def continuous_hand(h):
+    import scipy.signal
+
+    a = np.array([[0.0, 1.0], [-K_H / M_D, -(B_D + B_H) / M_D]])
+    b = np.array([[0.0], [-1.0 / M_D]])
+    phi, gamma, *_ = scipy.signal.cont2discrete((a, b, np.eye(2), np.zeros((2, 1))), h, "zoh")
+    return phi, gamma
+
+
+def assert_first_order(errors):
+    errors = np.array(errors)
+    assert np.all(np.diff(errors) < 0)
+    scaled = errors * np.array(ORDERS)
+    assert np.all(np.abs(scaled[1:] / scaled[-1] - 1) <= 0.10), scaled
+
+
+def test_the_device_under_a_held_force_converges_to_the_continuous_hand_at_first_order():
+    from orchestrator.analysis.sampled import sampled_loop
+
+    h = 0.001
+    phi, gamma = continuous_hand(h)
+    errors = []
+    for n in ORDERS:
+        config = {"simulation": {"stop": 0.01, "step": h, "substeps": {"human": n, "hsi": n}},
+                  "components": {"human": {"fmu": "Human", "profile": "constant"},
+                                 "hsi": {"fmu": "HSI", "scheme": "zoh"}},
+                  "connections": ["human.f_h -> hsi.f_h", "hsi.x_m -> human.x_m",
+                                  "hsi.xdot_m -> human.xdot_m"]}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConfigWarning)  # hsi.f_m unconnected: the held input
+            loop = sampled_loop(load(config))
+        assert loop.state_names == ["hsi.x_m", "hsi.xdot_m"]
+        held = loop.B[:, [loop.input_names.index("hsi.f_m")]]
+        errors.append(np.linalg.norm(loop.A - phi) + np.linalg.norm(held - gamma) / h)
+    assert_first_order(errors)
+
+
+def test_the_loops_spectral_radius_converges_to_that_of_the_continuous_hand():
+    """configs/eye_surgery.toml with the device's zoh scheme: the rest of the loop (scattering,
+    channel, teleoperator, tissue) from xdot_m to f_m at the loop's rate, joined to the exact
+    discretisation of the continuous hand on the device."""
+    from orchestrator.analysis.sampled import sampled_loop
+    from orchestrator.config import load_document
+
+    doc = load_document(EYE)
+    rest = {"simulation": doc.data["simulation"],
+            "components": {k: v for k, v in doc.data["components"].items() if k not in ("human", "hsi")},
+            "connections": [c for c in doc.data["connections"] if "human" not in c and "hsi" not in c]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)  # scattering_l.xdot_m: the loop's input
+        side = sampled_loop(load(rest))
+    i, o = side.input_names.index("scattering_l.xdot_m"), side.output_names.index("scattering_l.f_m")
+    phi, gamma = continuous_hand(side.h)
+    velocity = np.array([[0.0, 1.0]])  # xdot_m at t_k: the device's state (zoh)
+    joined = np.block([[phi + gamma * side.D[o, i] @ velocity, gamma @ side.C[[o]]],
+                       [side.B[:, [i]] @ velocity, side.A]])
+    eigenvalues = np.linalg.eigvals(joined)
+    drift = np.abs(eigenvalues - 1.0) < 1e-8  # x_s, x_e and the force offset (as drift_modes)
+    assert np.sum(drift) == 3
+    reference = np.max(np.abs(eigenvalues[~drift]))
+    errors = []
+    for n in ORDERS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConfigWarning)
+            loop = sampled_loop(load_system(EYE, ['components.hsi.scheme="zoh"',
+                                                  f"simulation.substeps.human={n}",
+                                                  f"simulation.substeps.hsi={n}"]))
+        errors.append(loop.spectral_radius() - reference)
+    assert errors[-1] > 0 and errors[-1] < 2e-6  # (observed 1.85e-6; 3.9e-5 at n = 1)
+    assert_first_order(errors)
