@@ -624,3 +624,59 @@ def jacobi_warning(system, loops) -> str:
             "connection by a one-step delay and does not iterate, which makes loops like the "
             "shipped ones diverge (docs/conventions.md, discrete time, rule 3). Use "
             "method = \"gauss-seidel\" (the default), which solves them exactly.")
+
+
+def explain(plan: Plan, system) -> str:
+    """The plan as text (``telecosim run --explain``): the instances and their steps, the
+    operations of a communication point (loops with their tears and Newton settings), the
+    fast groups' sub-points, and what a fast group holds and what is sampled from it."""
+    names = [inst.name for inst in plan.instances]
+    rate = {names[i]: g.n for g in plan.groups for i in g.do_step}
+    width = max(len(n) for n in names)
+    lines = [f"plan of {system.doc.path or '<config>'}: {len(names)} instances, {system.method}, "
+             f"{plan.n_steps} steps of {plan.step:g} s (t = {plan.start:g} .. "
+             f"{plan.start + plan.n_steps * plan.step:g} s), t_k = start + k * step",
+             "instances:"]
+    for name in names:
+        n = rate.get(name, 1)
+        step = f"step/{n} = {plan.step / n:g} s (fast group)" if n > 1 else f"step = {plan.step:g} s"
+        lines.append(f"  {name:<{width}}  {system.components[name].interface.model:<16} {step}")
+
+    def ports(inst, vrs):
+        return ", ".join(f"{names[inst]}.{plan.instances[inst].real_names.get(v, v)}" for v in vrs)
+
+    def operations(point, indent):
+        out = []
+        for number, op in enumerate(point, 1):
+            head = f"{indent}{number}. "
+            if isinstance(op, SolveLoop):
+                tears = ", ".join(plan.slot_names[u] for u in op.unknowns)
+                out.append(f"{head}algebraic loop through {', '.join(op.signals)}: Newton on the "
+                           f"tear{'s' if len(op.unknowns) > 1 else ''} {tears} (tolerance "
+                           f"{op.tolerance:g}, at most {op.max_iterations} iterations), evaluating")
+                out += operations(op.ops, indent + "     ")
+            elif isinstance(op, Get):
+                out.append(f"{head}get {ports(op.instance, op.vrs)}")
+            else:
+                sources = ", ".join(plan.slot_names[s].removesuffix(":computed") for s in op.slots)
+                out.append(f"{head}set {ports(op.instance, op.vrs)} <- {sources}")
+        return out
+
+    lines.append(f"communication point t_k (every {plan.step:g} s), then the record row:")
+    lines += operations(plan.point, "  ")
+    lines.append(f"step: fmi2DoStep(t_k, {plan.step:g} s) of {', '.join(names[i] for i in plan.do_step) or '(none)'}")
+    for number, group in enumerate(plan.groups, 1):
+        members = [names[i] for i in group.do_step]
+        h = plan.step / group.n
+        lines.append(f"fast group {number} ({', '.join(members)}): {group.n} substeps of {h:g} s at "
+                     f"t_kj = t_k + j * {h:g} s, j = 0 .. {group.n - 1}")
+        lines.append(f"  sub-point before substeps j = 1 .. {group.n - 1} (the group's own connections):")
+        lines += operations(group.point, "    ") or ["    (none: no connection inside the group)"]
+        lines.append(f"  substep: fmi2DoStep(t_kj, {h:g} s) of {', '.join(members)}")
+        held = [c.text.replace(" ", "") for c in system.connections
+                if c.target[0] in members and c.source[0] not in members]
+        sampled = [c.text.replace(" ", "") for c in system.connections
+                   if c.source[0] in members and c.target[0] not in members]
+        lines.append(f"  held from t_k (zero-order hold): {', '.join(held) or '(none)'}")
+        lines.append(f"  sampled at t_k only: {', '.join(sampled) or '(none)'}")
+    return "\n".join(lines)

@@ -24,7 +24,9 @@ An Enumeration (a choice: ``mode``, ``scheme``, ...) has an Integer connector an
 value, its items listed in ``ssd:Enumerations`` (libcosim's SSP reader refuses Enumeration
 connectors).
 When the system has algebraic loops, the export warns (and says so in the system's
-``description``) that the target master must iterate them.
+``description``) that the target master must iterate them. A multi-rate config
+(``[simulation.substeps]``) is refused: SSP 1.0 has no way to say it (``telecosim export-fmu``
+carries it).
 
 :func:`import_ssp` reads an SSD (an ``.ssp`` package, or a ``.ssd`` file next to its FMUs) with FMI
 2.0 co-simulation components into a config dict: components (an FMU built from
@@ -181,7 +183,7 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
     Raises
     ------
     ConfigError
-        For a config mistake (see :mod:`orchestrator.system`).
+        For a config mistake (see :mod:`orchestrator.system`), and for a multi-rate config.
     BuildError
         When a component's FMU needs a rebuild that fails.
     """
@@ -189,6 +191,14 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
     from .system import load_system
 
     system = load_system(config, overrides)
+    if system.fast_groups:
+        raise system.doc.error(
+            "SSP 1.0 has no multi-rate co-simulation: an SSD describes the system's components and "
+            "connections, not how a master steps them, so the substeps of [simulation.substeps] "
+            "(and the zero-order hold between the rates) would be lost in the package.",
+            "simulation.substeps", "export the system as one FMU with `telecosim export-fmu` (it "
+            "carries the whole plan, substeps included), or remove [simulation.substeps] to export "
+            "the single-rate system.")
     target = Path(target)
     resources, by_path, sources = {}, {}, {}  # archive name -> file; file -> archive name;
     for comp in system.components.values():  # instance -> archive name

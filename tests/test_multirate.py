@@ -301,3 +301,82 @@ def test_the_loops_spectral_radius_converges_to_that_of_the_continuous_hand():
         errors.append(loop.spectral_radius() - reference)
     assert errors[-1] > 0 and errors[-1] < 2e-6  # (observed 1.85e-6; 3.9e-5 at n = 1)
     assert_first_order(errors)
+
+
+# ---------------------------------------------------------------- commands
+
+def test_run_explain_prints_the_plan_with_its_loops_and_substeps_and_runs_nothing(tmp_path):
+    from click.testing import CliRunner
+
+    from orchestrator.cli import main
+
+    out = tmp_path / "out"
+    result = CliRunner().invoke(main, ["run", str(EYE), "--explain", "--out", str(out),
+                                       *sum((["--set", o] for o in FAST), [])])
+    assert result.exit_code == 0, result.output
+    text = result.output
+    assert "human         Human            step/10 = 0.0001 s (fast group)" in text
+    assert "scattering_l  ScatteringLeft   step = 0.001 s" in text
+    # the point's loop, with its tears and Newton settings
+    assert ("algebraic loop through human.f_h, hsi.x_m, hsi.xdot_m, scattering_l.u_l" in text
+            and "tolerance 1e-10, at most 20 iterations" in text)
+    # the fast group: its substeps, its own loop, what it holds and what is sampled from it
+    assert "fast group 1 (human, hsi): 10 substeps of 0.0001 s at t_kj = t_k + j * 0.0001 s" in text
+    assert "algebraic loop through human.f_h, hsi.x_m, hsi.xdot_m: Newton on the tear human.f_h" in text
+    assert "held from t_k (zero-order hold): scattering_l.f_m->hsi.f_m" in text
+    assert "sampled at t_k only: hsi.xdot_m->scattering_l.xdot_m" in text
+    assert not out.exists()  # nothing ran, nothing written
+
+
+def test_export_ssp_refuses_a_multirate_config_and_points_to_export_fmu(tmp_path):
+    from orchestrator.ssp import export_ssp
+
+    with pytest.raises(ConfigError, match="SSP 1.0 has no multi-rate") as info:
+        export_ssp(EYE, tmp_path / "eye.ssp", FAST)
+    assert info.value.key == "simulation.substeps" and "export-fmu" in info.value.fix
+    assert not (tmp_path / "eye.ssp").exists()
+
+
+@pytest.fixture(scope="module")
+def multirate_fmu(tmp_path_factory, fmus):
+    from orchestrator.system_fmu import export_fmu
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        return export_fmu(EYE, tmp_path_factory.mktemp("system") / "eye.fmu", [*SHORT, *FAST])
+
+
+@pytest.mark.parametrize("step", [0.001, 0.003])
+def test_the_system_fmu_carries_the_substeps_bit_for_bit(multirate_fmu, step):
+    """fmpy steps the exported FMU (by the config's step, and by 3 of them at once) and gets
+    `telecosim run`'s record bit for bit: the same plan file, the same compiled code."""
+    from fmpy import simulate_fmu
+
+    got = simulate_fmu(str(multirate_fmu), stop_time=0.3, step_size=step, output_interval=step)
+    expected = simulate(EYE, [*SHORT, *FAST], progress=False)
+    every = round(step / 0.001)
+    single = simulate(EYE, SHORT, progress=False)
+    for name in got.dtype.names[1:]:
+        assert np.array_equal(got[name], expected[name][::every]), name
+    assert not np.array_equal(got["hsi.xdot_m"], single["hsi.xdot_m"][::every])
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda line: "0" + line[line.index(" "):], "a group's substeps are out of range"),
+    (lambda line: line.rsplit(" ", 1)[0] + " 99", "an instance index is out of range"),
+    (lambda line: line.split(" ", 1)[0] + " 0 " + line.split(" ", 2)[2], "a group's operations are out of range"),
+    (lambda line: line.replace(" steps 2 ", " steps 1 "), "expected 'parameters'"),
+], ids=["n-zero", "instance", "first-op", "count"])
+def test_the_plan_loader_refuses_a_damaged_group(multirate_fmu, tmp_path, edit, message):
+    from fmpy import extract, simulate_fmu
+
+    folder = extract(str(multirate_fmu), unzipdir=str(tmp_path / "fmu"))
+    plan = tmp_path / "fmu" / "resources" / "system.plan"
+    lines = plan.read_text().splitlines()
+    at = lines.index("groups 1") + 1
+    lines[at] = edit(lines[at])
+    plan.write_text("\n".join(lines) + "\n")
+    messages = []
+    with pytest.raises(Exception):
+        simulate_fmu(folder, stop_time=0.01, logger=lambda *args: messages.append(args[-1].decode()))
+    assert any(message in m and "system.plan" in m for m in messages), messages

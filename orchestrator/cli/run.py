@@ -70,12 +70,25 @@ def _simulate_and_write(config, overrides, out, engine, plots):
 @overrides_option()
 @engine_option
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option("--explain", is_flag=True,
+              help="Print the plan (instances and their steps, the point's operations, loops, "
+                   "fast groups' substeps) and exit without running.")
 @user_errors
-def run(config, out, overrides, engine, no_plots):
+def run(config, out, overrides, engine, no_plots, explain):
     """Co-simulate the system CONFIG; write results.csv, results.parquet, summary.json, plots.
 
     FMUs whose sources changed are rebuilt first.
     """
+    if explain:
+        from ..plan import explain as explained, make_plan
+        from ..simulate import load
+        from ..system import ConfigWarning
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConfigWarning)
+            system = load(config, overrides)
+            click.echo(explained(make_plan(system), system))
+        return
     _simulate_and_write(config, overrides, out, engine, not no_plots)
 
 
