@@ -8,13 +8,16 @@ loop solved at every point) with every connected signal recorded, through
 - the Python reference master (:func:`orchestrator.master.run`): a plain Python loop over the
   same FMUs through fmpy's ctypes bindings,
 
-checks that both give bit-identical records, and prints steps/s and the ratio. Each
+checks that both give bit-identical records, and prints steps/s and the ratio; then the same
+for the multi-rate plan with the hand and the device stepped at ``step / N``
+(``[simulation.substeps] human = N, hsi = N``, ``--substeps N``, default 10; 0 skips it). Each
 repetition instantiates the FMUs afresh; the time is ``Trace.wall_time`` (the stepping loop,
 not the instantiation); the figure reported is the median over the repetitions.
 
 Usage::
 
-    python benchmarks/bench_master.py [CONFIG] [--repeat N] [--python-repeat N] [--json FILE]
+    python benchmarks/bench_master.py [CONFIG] [--repeat N] [--python-repeat N] [--substeps N]
+                                      [--json FILE]
 
 The figures and this command are in ``docs/performance.md`` (section "Master speed").
 """
@@ -48,9 +51,9 @@ from orchestrator.system import ConfigWarning, system_from_document  # noqa: E40
 from orchestrator.paths import CONFIGS_DIR  # noqa: E402
 
 
-def plan_of(config: Path):
+def plan_of(config: Path, overrides=()):
     """The config's plan with every connected signal recorded (``[record]`` dropped)."""
-    doc = load_document(config)
+    doc = load_document(config, overrides)
     doc.data.pop("record", None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConfigWarning)
@@ -77,6 +80,8 @@ def main(argv=None) -> dict:
     parser.add_argument("config", nargs="?", default=str(CONFIGS_DIR / "eye_surgery.toml"))
     parser.add_argument("--repeat", type=int, default=21, help="compiled runs (default 21)")
     parser.add_argument("--python-repeat", type=int, default=3, help="Python runs (default 3)")
+    parser.add_argument("--substeps", type=int, default=10,
+                        help="n of the multi-rate case, human and hsi at step/n (default 10; 0: skip)")
     parser.add_argument("--json", type=Path, help="also write the figures to this file")
     args = parser.parse_args(argv)
 
@@ -121,6 +126,23 @@ def main(argv=None) -> dict:
     print(f"python master   {result['python_steps_per_s']:>12,.0f} steps/s (median of {args.python_repeat})")
     print(f"ratio           {result['ratio']:>12,.1f} x")
     print(f"bit-identical   {identical}")
+    if args.substeps:
+        n = args.substeps
+        multi = plan_of(Path(args.config), [f"simulation.substeps.human={n}", f"simulation.substeps.hsi={n}"])
+        timed(multi, run_plan, 3)  # warm-up
+        rates, trace_m = timed(multi, run_plan, args.repeat)
+        slow, trace_mp = timed(multi, python_run, args.python_repeat)
+        result["multirate"] = {
+            "substeps": n, "compiled_steps_per_s": statistics.median(rates),
+            "python_steps_per_s": statistics.median(slow),
+            "ratio": statistics.median(rates) / statistics.median(slow),
+            "bit_identical": trace_m.data.tobytes() == trace_mp.data.tobytes(),
+            "loops": trace_m.stats["loops"]}
+        m = result["multirate"]
+        print(f"multi-rate      human and hsi at step/{n}: compiled {m['compiled_steps_per_s']:,.0f} steps/s "
+              f"({m['compiled_steps_per_s'] / result['compiled_steps_per_s']:.2f} of single-rate), python "
+              f"{m['python_steps_per_s']:,.0f} steps/s ({m['python_steps_per_s'] / result['python_steps_per_s']:.2f}), "
+              f"ratio {m['ratio']:.1f} x, bit-identical {m['bit_identical']}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
     return result
