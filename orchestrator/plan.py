@@ -553,7 +553,7 @@ def make_plan(system) -> Plan:
     """
     names = list(system.components)
     index = {name: i for i, name in enumerate(names)}
-    nodes, _ = feedthrough_graph(system)
+    nodes, edges = feedthrough_graph(system)
     slot_names = [f"{i}.{v}" for i, v in nodes]
     slot = {n: k for k, n in enumerate(nodes)}
     initial = [0.0] * len(nodes)
@@ -562,7 +562,6 @@ def make_plan(system) -> Plan:
     warned = []
     computed = {}  # tear output -> the slot of its fresh value
     if system.method == "jacobi":
-        _, edges = feedthrough_graph(system)
         loops = [comp for comp in strongly_connected(nodes, edges) if is_loop(comp, edges)]
         if loops:
             warned.append(jacobi_warning(system, loops))
