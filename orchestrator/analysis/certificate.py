@@ -267,7 +267,9 @@ def _part(system, names: set):
     """The system restricted to ``names``: connections from outside become exogenous inputs."""
     comps = {n: c for n, c in system.components.items() if n in names}
     conns = [c for c in system.connections if c.target[0] in names and c.source[0] in names]
-    return dataclasses.replace(system, components=comps, connections=conns)
+    groups = [(n, tuple(m for m in members if m in names)) for n, members in system.fast_groups]
+    return dataclasses.replace(system, components=comps, connections=conns,
+                               fast_groups=[(n, members) for n, members in groups if members])
 
 
 def _reach(system, start: str, stop: set) -> set:
