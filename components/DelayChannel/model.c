@@ -20,6 +20,8 @@ int model_outputs(Component *c) {
     return 0;
 }
 
+int model_state_valid(Component *c) { return delay_line_state_valid(c, &c->m.line, 1); }
+
 int model_step(Component *c, double t, double h) {
     return delay_line_step(c, &c->m.line, t, h, &R(u_l), &R(v_r), &R(u_l), &R(v_r));
 }

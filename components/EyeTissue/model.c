@@ -10,13 +10,15 @@
 
 /* model_outputs and model_step: components/common/environment_model.c */
 
+const int ENVIRONMENT_STATES = 3; /* x = (y, X, V) */
+
 int model_setup(Component *c) {
     LtiEnv *e = &c->m.env;
     double m = R(m), k = R(k), d = R(d), M = R(M), K = R(K), D = R(D);
     if (!(check_nonneg(c, "m", m) & check_nonneg(c, "k", k) & check_nonneg(c, "d", d) &
           check_positive(c, "M", M) & check_nonneg(c, "K", K) & check_nonneg(c, "D", D)))
         return 1;
-    lti_init(e, 3, 1); /* x = (y, X, V) */
+    lti_init(e, ENVIRONMENT_STATES, 1);
     e->A[0][2] = -1.0;
     e->A[1][2] = 1.0;
     e->A[2][0] = k / M;

@@ -57,6 +57,12 @@ int model_setup(Component *c) {
     return 0;
 }
 
+int model_state_valid(Component *c) {
+    if (c->m.zoh != (I(scheme) == SCHEME_ZOH))
+        return state_invalid(c, "scheme %d differs from the scheme parameter's", c->m.zoh);
+    return lti_state_valid(c, &c->m.trap, 2, 1, "the trapezoid state");
+}
+
 int model_outputs(Component *c) {
     if (c->m.zoh) {
         R(x_m) = c->m.x;

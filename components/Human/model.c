@@ -334,6 +334,21 @@ int model_setup(Component *c) {
     return 0;
 }
 
+int model_state_valid(Component *c) {
+    const ModelData *m = &c->m;
+    const DynBuf *first = &c->buf[0], *second = &c->buf[1];
+    if (m->profile != I(profile) - PROFILE_CONSTANT)
+        return state_invalid(c, "profile %d differs from the profile parameter's", m->profile);
+    if ((unsigned)m->has_prev > 1 || (unsigned)m->cached > 1)
+        return state_invalid(c, "a flag is neither 0 nor 1");
+    if (m->profile == P_MULTISINE_GRID && (I(n_sines) < 1 || first->len != (size_t)I(n_sines)))
+        return state_invalid(c, "the grid holds %zu lines for n_sines = %d", first->len, I(n_sines));
+    if (m->profile == P_CSV && (first->len == 0 || second->len != first->len))
+        return state_invalid(c, "the table holds %zu times and %zu positions (it needs as many, "
+                             "at least one)", first->len, second->len);
+    return 1;
+}
+
 int model_outputs(Component *c) {
     double x, dx, ddx, accel_m = 0.0;
     /* the profile depends on time only: evaluate it once per communication point, however

@@ -115,6 +115,22 @@ int model_setup(Component *c) {
     return 0;
 }
 
+int model_state_valid(Component *c) {
+    int side;
+    if (!delay_line_state_valid(c, &c->m.line, 2)) return 0;
+    if (c->m.lanes != I(lanes))
+        return state_invalid(c, "lanes %d differ from the lanes parameter's %d", c->m.lanes, I(lanes));
+    if (!(c->m.h >= 0.0) || !isfinite(c->m.h)) return state_invalid(c, "the last step %g is malformed", c->m.h);
+    for (side = 0; side < 2; side++) {
+        const TdpaEnd *e = &c->m.end[side];
+        if (!(e->E_in >= 0.0 && e->E_out >= 0.0 && e->R >= e->E_out && e->E_pc >= 0.0) ||
+            !isfinite(e->E_in + e->E_out + e->R + e->E_pc))
+            return state_invalid(c, "the observer of end %d is malformed (energies must be finite, "
+                                 ">= 0, E_out <= R)", side);
+    }
+    return 1;
+}
+
 int model_outputs(Component *c) {
     EndPoint left, right;
     double now_fwd[2], now_bwd[2];

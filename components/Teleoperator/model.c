@@ -87,7 +87,7 @@ int model_setup(Component *c) {
         LtiEnv *e = &m->track;
         double ms = R(m_s);
         int i, j;
-        lti_init(e, 3, 2);
+        lti_init(e, TELEOP_N, 2);
         e->A[0][1] = 1.0;
         e->A[1][0] = -R(Kp) / ms;
         e->A[1][1] = -(R(Kd) + R(b_s)) / ms;
@@ -105,6 +105,14 @@ int model_setup(Component *c) {
         }
     }
     return 0;
+}
+
+int model_state_valid(Component *c) {
+    const ModelData *m = &c->m;
+    if (m->pd != (I(mode) == MODE_PD) || m->zoh != (I(scheme) == SCHEME_ZOH))
+        return state_invalid(c, "mode %d or scheme %d differs from its parameter's", m->pd, m->zoh);
+    return m->pd ? lti_state_valid(c, &m->track, TELEOP_N, 2, "the pd state")
+                 : lti_state_valid(c, &m->track, 0, 1, "the tracking state");
 }
 
 int model_outputs(Component *c) {

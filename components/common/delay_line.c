@@ -161,3 +161,25 @@ int delay_line_step(Component *c, DelayLine *d, double t, double h, const double
     draw_point(c, d);
     return 0;
 }
+
+int delay_line_state_valid(Component *c, const DelayLine *d, int lanes) {
+    int dir;
+    if (d->lanes != lanes)
+        return state_invalid(c, "the channel sends %d values per packet, this one %d", d->lanes, lanes);
+    if (d->d_kind != I(d_kind) - D_KIND_NONE)
+        return state_invalid(c, "disturbance %d differs from the d_kind parameter's", d->d_kind);
+    for (dir = 0; dir < 2; dir++) {
+        const DynBuf *b = &c->buf[dir];
+        size_t k, stride = 1 + (size_t)lanes;
+        if ((unsigned)d->lost[dir] > 1 || !(d->jit[dir] >= 0.0) || !isfinite(d->jit[dir]))
+            return state_invalid(c, "the jitter or loss drawn in direction %d is malformed", dir);
+        if (b->len % stride != 0)
+            return state_invalid(c, "buffer %d holds %zu values, not whole packets of %zu", dir,
+                                 b->len, stride);
+        for (k = 0; k < b->len; k += stride)
+            if (!isfinite(b->data[k]) || (k && b->data[k] < b->data[k - stride]))
+                return state_invalid(c, "buffer %d: the packet times are not finite and non-decreasing",
+                                     dir);
+    }
+    return 1;
+}

@@ -48,5 +48,10 @@ double delay_line_disturbance(const struct Component *c, const DelayLine *d);
  * nothing new) */
 int delay_line_step(struct Component *c, DelayLine *d, double t, double h, const double *now_fwd,
                     const double *now_bwd, const double *sent_fwd, const double *sent_bwd);
+/* a deserialised state (model_state_valid): 1 when d sends packets of `lanes` values (what
+ * delay_line_setup gave it), its disturbance is the d_kind parameter's, its flags are 0 or 1
+ * and the stored packets are whole (time, lanes) rows with finite, non-decreasing times;
+ * else 0 after state_invalid */
+int delay_line_state_valid(struct Component *c, const DelayLine *d, int lanes);
 
 #endif

@@ -12,4 +12,8 @@ typedef struct {
     LtiEnv env;
 } ModelData;
 
+/* the number of states of the environment's LtiEnv (defined by its model.c, which passes it
+ * to lti_init; environment_model.c's model_state_valid checks a deserialised state against it) */
+extern const int ENVIRONMENT_STATES;
+
 #endif

@@ -2,23 +2,21 @@
  * values, model data and buffers (fmi2GetFMUstate, fmi2SetFMUstate, fmi2FreeFMUstate), and
  * its serialised form (fmi2SerializedFMUstateSize, fmi2SerializeFMUstate,
  * fmi2DeSerializeFMUstate). See runtime.h and runtime_internal.h. */
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "runtime_internal.h"
 
 /* what an FMU state holds: the component but for its instance name, callbacks, logging
- * settings and resources path, which stay those of the instance it is restored into */
+ * settings and resources path, which stay those of the instance it is restored into: its
+ * StateValues (runtime_internal.h) and deep copies of its strings and buffers, serialised by
+ * their contents. */
 typedef struct {
-    RunState state;
-    double time, start_time;
-    double r[N_R + 1];
-    int i[N_I + 1];
-    int b[N_B + 1];
-    double dr[N_R + 1];
-    int dr_set[N_R + 1];
-    int outputs_dirty, setup_dirty;
-    ModelData m;
+    StateValues v;
     char *s[N_S + 1];
     DynBuf buf[MODEL_NBUF + 1];
 } Snapshot;
@@ -44,8 +42,9 @@ static int copy_buf(DynBuf *dst, const DynBuf *src) {
     return 1;
 }
 
-/* copy everything but strings and buffers, which need deep copies */
-#define COPY_FLAT(dst, src)                         \
+/* copy the values (everything but strings and buffers, which need deep copies) between a
+ * component and the StateValues of a snapshot */
+#define COPY_VALUES(dst, src)                       \
     do {                                            \
         (dst)->state = (src)->state;                \
         (dst)->time = (src)->time;                  \
@@ -62,7 +61,7 @@ static int copy_buf(DynBuf *dst, const DynBuf *src) {
 
 static int snapshot_take(Component *c, Snapshot *snap) {
     int k;
-    COPY_FLAT(snap, c);
+    COPY_VALUES(&snap->v, c);
     for (k = 0; k < N_S; k++) {
         free(snap->s[k]);
         snap->s[k] = runtime_strdup(c->s[k]);
@@ -75,7 +74,7 @@ static int snapshot_take(Component *c, Snapshot *snap) {
 
 static int snapshot_restore(Component *c, const Snapshot *snap) {
     int k;
-    COPY_FLAT(c, snap);
+    COPY_VALUES(c, &snap->v);
     for (k = 0; k < N_S; k++) {
         char *copy = runtime_strdup(snap->s[k]);
         if (!copy) return 0;
@@ -130,14 +129,15 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     return fmi2OK;
 }
 
-/* serialised layout: magic, the GUID, the size of the flat snapshot, the flat snapshot bytes,
- * then per string (len, bytes), per buffer (len, doubles). Pointers inside the flat part are
- * ignored on reading. The GUID and the size reject the state of another FMU or another layout. */
-static const char MAGIC[8] = "TCSIMST2";
+/* serialised layout: magic, the GUID, the size of the values, the values' bytes, then per
+ * string (len, bytes), per buffer (len, doubles): no pointer is written. The GUID and the
+ * size reject the state of another FMU or another layout; every value a count or an index is
+ * then checked (state_valid) before the state is accepted. */
+static const char MAGIC[8] = "TCSIMST3";
 #define HEADER_SIZE (sizeof MAGIC + sizeof MODEL_GUID + sizeof(size_t))
 
 static size_t serialized_size(const Snapshot *snap) {
-    size_t n = HEADER_SIZE + sizeof *snap;
+    size_t n = HEADER_SIZE + sizeof snap->v;
     int k;
     for (k = 0; k < N_S; k++) n += sizeof(size_t) + strlen(snap->s[k]) + 1;
     for (k = 0; k < MODEL_NBUF; k++) n += sizeof(size_t) + snap->buf[k].len * sizeof(double);
@@ -157,7 +157,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byt
     Component *c = comp;
     const Snapshot *snap = state;
     char *p = bytes;
-    size_t flat = sizeof *snap;
+    size_t values = sizeof snap->v;
     int k;
     CHECK_STATE(c, fmi2SerializeFMUstate);
     if (!snap || !bytes) return fmi2Error;
@@ -167,8 +167,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byt
     }
     memcpy(p, MAGIC, sizeof MAGIC); p += sizeof MAGIC;
     memcpy(p, MODEL_GUID, sizeof MODEL_GUID); p += sizeof MODEL_GUID;
-    memcpy(p, &flat, sizeof flat); p += sizeof flat;
-    memcpy(p, snap, sizeof *snap); p += sizeof *snap;
+    memcpy(p, &values, sizeof values); p += sizeof values;
+    memcpy(p, &snap->v, sizeof snap->v); p += sizeof snap->v;
     for (k = 0; k < N_S; k++) {
         size_t n = strlen(snap->s[k]) + 1;
         memcpy(p, &n, sizeof n); p += sizeof n;
@@ -191,12 +191,79 @@ static int read_length(const char **p, const char *end, size_t *n) {
     return 1;
 }
 
+int state_invalid(Component *c, const char *fmt, ...) {
+    char message[512];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(message, sizeof message, fmt, ap);
+    va_end(ap);
+    log_error(c, "fmi2DeSerializeFMUstate: the state is refused: %s (not a state this %s "
+              "serialised)", message, MODEL_IDENTIFIER_STRING);
+    return 0;
+}
+
+#ifndef MODEL_NO_FMU_STATE
+static const int CAUS_REAL[N_R + 1] = CAUSALITY_R;
+static const int MIN_INT[N_I + 1] = MIN_I;
+static const int MAX_INT[N_I + 1] = MAX_I;
+static const char *NAME_REAL[N_R + 1] = NAMES_R;
+static const char *NAME_INT[N_I + 1] = NAMES_I;
+
+/* 1 when the deserialised snapshot is one this FMU can have made: the runtime's values as
+ * its setters and state machine leave them, then the model's own (model_state_valid, on a
+ * component holding the snapshot's values that logs through c); else 0 after logging */
+static int state_valid(Component *c, const Snapshot *snap) {
+    const StateValues *v = &snap->v;
+    Component *view;
+    int k, ok;
+    if ((unsigned)v->state > ST_ERROR) return state_invalid(c, "run state %d", (int)v->state);
+    if (!isfinite(v->time) || !isfinite(v->start_time))
+        return state_invalid(c, "time %g or start time %g is not finite", v->time, v->start_time);
+    if ((unsigned)v->outputs_dirty > 1 || (unsigned)v->setup_dirty > 1)
+        return state_invalid(c, "a flag is neither 0 nor 1");
+    for (k = 0; k < N_R; k++) {
+        if ((CAUS_REAL[k] == CAUS_PARAMETER || CAUS_REAL[k] == CAUS_INPUT) && !isfinite(v->r[k]))
+            return state_invalid(c, "%s = %g is not finite", NAME_REAL[k], v->r[k]);
+        if ((unsigned)v->dr_set[k] > 1 || !isfinite(v->dr[k]))
+            return state_invalid(c, "the derivative of %s is malformed", NAME_REAL[k]);
+    }
+    for (k = 0; k < N_I; k++)
+        if (v->i[k] < MIN_INT[k] || v->i[k] > MAX_INT[k])
+            return state_invalid(c, "%s = %d is not one of its values %d .. %d", NAME_INT[k],
+                                 v->i[k], MIN_INT[k], MAX_INT[k]);
+    for (k = 0; k < N_B; k++)
+        if ((unsigned)v->b[k] > 1) return state_invalid(c, "a Boolean is neither 0 nor 1");
+    if (v->setup_dirty) return 1; /* model_setup makes the model data again before any use */
+    view = calloc(1, sizeof *view);
+    if (!view) {
+        log_error(c, "fmi2DeSerializeFMUstate: out of memory");
+        return 0;
+    }
+    view->instance_name = c->instance_name; /* messages go to the instance's logger */
+    view->cb = c->cb;
+    view->logging_on = c->logging_on;
+    view->categories = c->categories;
+    view->resources = c->resources;
+    COPY_VALUES(view, v);
+    for (k = 0; k < N_S; k++) view->s[k] = snap->s[k];
+    for (k = 0; k < MODEL_NBUF; k++) view->buf[k] = snap->buf[k];
+    ok = model_state_valid(view);
+    free(view); /* shallow: the strings and buffers are the snapshot's */
+    return ok;
+}
+#else
+static int state_valid(Component *c, const Snapshot *snap) {
+    (void)snap;
+    return state_invalid(c, "this FMU has no FMU state");
+}
+#endif
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *state) {
     Component *c = comp;
     const char *p = bytes, *end = bytes + size;
     Snapshot *snap;
-    size_t flat;
+    size_t values;
     int k;
     CHECK_STATE(c, fmi2DeSerializeFMUstate);
     if (!bytes || !state) return fmi2Error;
@@ -205,20 +272,17 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], s
         return fmi2Error;
     }
     p += sizeof MAGIC;
-    memcpy(&flat, p + sizeof MODEL_GUID, sizeof flat);
-    if (memcmp(p, MODEL_GUID, sizeof MODEL_GUID) != 0 || flat != sizeof *snap) {
+    memcpy(&values, p + sizeof MODEL_GUID, sizeof values);
+    if (memcmp(p, MODEL_GUID, sizeof MODEL_GUID) != 0 || values != sizeof snap->v) {
         log_error(c, "fmi2DeSerializeFMUstate: the state was serialised by another FMU or build "
                   "than this %s (GUID %s)", MODEL_IDENTIFIER_STRING, MODEL_GUID);
         return fmi2Error;
     }
-    p += sizeof MODEL_GUID + sizeof flat;
-    if ((size_t)(end - p) < sizeof *snap) goto truncated;
+    p += sizeof MODEL_GUID + sizeof values;
+    if ((size_t)(end - p) < sizeof snap->v) goto truncated;
     snap = calloc(1, sizeof *snap);
     if (!snap) goto no_memory;
-    memcpy(snap, p, sizeof *snap); p += sizeof *snap;
-    memset(snap->s, 0, sizeof snap->s);
-    memset(snap->buf, 0, sizeof snap->buf);
-    if ((unsigned)snap->state > ST_ERROR) goto corrupt;
+    memcpy(&snap->v, p, sizeof snap->v); p += sizeof snap->v;
     for (k = 0; k < N_S; k++) {
         size_t n;
         if (!read_length(&p, end, &n) || n == 0 || n > (size_t)(end - p) || p[n - 1] != 0) goto corrupt;
@@ -233,6 +297,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], s
         if (n) memcpy(snap->buf[k].data, p, n * sizeof(double));
         snap->buf[k].len = snap->buf[k].cap = n;
         p += n * sizeof(double);
+    }
+    if (p != end) goto corrupt;
+    if (!state_valid(c, snap)) {
+        snapshot_free(snap);
+        return fmi2Error;
     }
     if (*state) snapshot_free(*state);
     *state = snap;

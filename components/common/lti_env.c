@@ -2,7 +2,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "lti_env.h"
+#include "runtime.h" /* (model.h includes lti_env.h) */
 
 void lti_init(LtiEnv *e, int n, int ni) {
     memset(e, 0, sizeof *e);
@@ -84,4 +84,12 @@ void lti_commit(LtiEnv *e, const double *u, double h) {
     memcpy(e->u_prev, u, e->ni * sizeof *u);
     e->h_prev = h;
     e->has_prev = 1;
+}
+
+int lti_state_valid(Component *c, const LtiEnv *e, int n, int ni, const char *name) {
+    if (e->n != n || e->ni != ni)
+        return state_invalid(c, "%s has %d states and %d inputs, this model %d and %d", name, e->n,
+                             e->ni, n, ni);
+    if ((unsigned)e->has_prev > 1) return state_invalid(c, "%s: a flag is neither 0 nor 1", name);
+    return 1;
 }

@@ -38,4 +38,9 @@ void lti_output(LtiEnv *e, double v, double dv, int has_dv, double *force, doubl
 /* commit the current point (completed with the same u) and start a step of size h */
 void lti_commit(LtiEnv *e, const double *u, double h);
 
+struct Component;
+/* a deserialised state (model_state_valid): 1 when e has n states and ni inputs (what the
+ * model's lti_init gave it) and its flags are 0 or 1; else 0 after state_invalid naming `name` */
+int lti_state_valid(struct Component *c, const LtiEnv *e, int n, int ni, const char *name);
+
 #endif

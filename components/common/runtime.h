@@ -86,6 +86,14 @@ int model_setup(Component *c);
 int model_outputs(Component *c);
 /* Advance the state from time t by h, the inputs being those set at t. 0 on success. */
 int model_step(Component *c, double t, double h);
+/* 1 when c (a deserialised FMU state, its parameters set up: fmu_state.c) holds model data
+ * and buffers this model can have made from c's parameters: every count, index and length
+ * its code reads, in range and consistent (e.g. a channel's lanes, an LtiEnv's sizes, the
+ * table lengths); else 0 after state_invalid. The runtime has checked the runtime's own
+ * values (items within their range, flags 0 or 1, parameters and inputs finite) before. */
+int model_state_valid(Component *c);
+/* for model_state_valid: log why the state is refused (printf format) and return 0 */
+int state_invalid(Component *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 
 /* Optional hooks, for a model that holds resources of its own beyond ModelData's values and
  * the DynBufs (the system FMU's nested FMUs): the runtime defines them as weak no-ops, which

@@ -92,6 +92,21 @@ int runtime_allowed(Component *c, unsigned mask, const char *function);
         if (!(c) || !runtime_allowed((c), MASK_##function, #function)) return fmi2Error; \
     } while (0)
 
+/* the values of an FMU state (fmu_state.c): plain numbers, no pointer, serialised as their
+ * bytes (the strings and buffers follow them, by their contents). Tests locate a field in a
+ * serialised state by offsetof(StateValues, field) (tests/fmi_harness.py). */
+typedef struct {
+    RunState state;
+    double time, start_time;
+    double r[N_R + 1];
+    int i[N_I + 1];
+    int b[N_B + 1];
+    double dr[N_R + 1];
+    int dr_set[N_R + 1];
+    int outputs_dirty, setup_dirty;
+    ModelData m;
+} StateValues;
+
 /* a malloc'ed copy of s (NULL read as ""), or NULL when out of memory */
 char *runtime_strdup(const char *s);
 

@@ -1,4 +1,4 @@
-/* telecosim: model_setup and model_step of ScatteringLeft and ScatteringRight (see
+/* telecosim: model_setup, model_state_valid and model_step of ScatteringLeft and ScatteringRight (see
  * scattering_model.h). */
 #include <float.h>
 #include <math.h>
@@ -20,6 +20,11 @@ int model_setup(Component *c) {
     R(mu21) = M->mu[2];
     R(mu22) = M->mu[3];
     return 0;
+}
+
+int model_state_valid(Component *c) {
+    (void)c; /* M is numbers only: no count or index */
+    return 1;
 }
 
 int model_step(Component *c, double t, double h) {
