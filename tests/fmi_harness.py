@@ -249,27 +249,28 @@ def job_calls(job: dict):
 
 
 def job_plans(job: dict):
-    """``job["mutations"]`` mutated copies of the system FMU's resources/system.plan, each
-    instantiated, initialised and stepped a few times (the original's folder is copied)."""
+    """The system FMU ``job["fmu"]`` with each plan of ``job["texts"]``, then with
+    ``job["mutations"]`` random mutations of its own resources/system.plan (seed
+    ``job["seed"]``), each instantiated, initialised and stepped three times."""
     from fmpy.fmi1 import FMICallException
 
-    from orchestrator.fmu import Fmu
+    from orchestrator.fmu import Fmu, LoadError
 
     rng = random.Random(job.get("seed", 0))
     with Fmu(job["fmu"]) as fmu:
         plan_path = Path(fmu.unzip_dir) / "resources" / "system.plan"
         original = plan_path.read_text()
-        step = fmu.description.defaultExperiment.stepSize
-        step = float(step) if step else 1e-3
-        for n in range(job["mutations"]):
-            text = mutate_plan(original, rng)
+        step = float(fmu.description.defaultExperiment.stepSize)
+        texts = list(job.get("texts", []))
+        texts += [mutate_plan(original, rng) for _ in range(job.get("mutations", 0))]
+        for n, text in enumerate(texts):
             plan_path.write_text(text)
-            outcome = "ok"
             try:
                 inst = fmu.instance(f"plan{n}", initialize=False)
-            except Exception:  # noqa: BLE001 (fmi2Instantiate refused: the expected outcome)
-                yield {"mutation": n, "outcome": "refused at instantiation"}
+            except LoadError as exc:  # fmi2Instantiate refused the plan
+                yield {"plan": n, "outcome": "refused", "errors": exc.messages}
                 continue
+            outcome = "ran"
             try:
                 inst.slave.setupExperiment(startTime=0.0)
                 inst.slave.enterInitializationMode()
@@ -277,9 +278,9 @@ def job_plans(job: dict):
                 for k in range(3):
                     inst.slave.doStep(k * step, step)
             except FMICallException:
-                outcome = "refused"
+                outcome = "failed"
+            yield {"plan": n, "outcome": outcome, "errors": inst.errors()}
             inst.free()
-            yield {"mutation": n, "outcome": outcome}
         plan_path.write_text(original)
 
 

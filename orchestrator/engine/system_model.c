@@ -9,7 +9,9 @@
  * iteration, bit for bit.
  *
  * The hooks:
- * - model_instantiate: read resources/system.plan; make a temporary folder of this instance
+ * - model_instantiate: read resources/system.plan (read_plan) and check every field of it
+ *   (validate_plan: indices, value references against the system's own variables, offsets
+ *   without overflow, loops that end; a bad plan is an error naming the file); make a temporary folder of this instance
  *   ($TMPDIR or /tmp, telecosim-system-XXXXXX); for each nested instance copy its shared
  *   library from resources/fmus/<folder>/binaries/linux64/ into it (each instance gets a
  *   library image of its own, as for an FMU that can be instantiated once per process),
@@ -26,8 +28,9 @@
  *   they are reset and initialised again.
  * - model_outputs: forward the system's inputs that changed, run the communication point
  *   (engine_point: every signal consistent, loops solved) and copy the outputs.
- * - model_step: the step must be a whole multiple n of the plan's step; the nested FMUs step n
- *   times (engine_step; between sub-steps the point is run again with the inputs held).
+ * - model_step: the step must be a whole multiple n of the plan's step, within rounding
+ *   (STEP_ROUNDING); the nested FMUs step n times (engine_step; between sub-steps the point is
+ *   run again with the inputs held); n = 0 (a master's rounding sliver) is no step.
  * - model_free: terminate, free and unload the nested FMUs.
  */
 #define _GNU_SOURCE
@@ -47,6 +50,7 @@
 #define PLAN_FILE "system.plan"
 #define PLAN_MAGIC "telecosim-system-plan"
 #define PLAN_VERSION 2
+#define STEP_ROUNDING 1e-9 /* a communication step this close to a multiple of the plan's is one */
 
 /* one nested FMU instance */
 typedef struct {
@@ -108,7 +112,7 @@ typedef struct System {
     EngineLoop *loops;
     fmi2ValueReference *vrs;
     char **vr_names; /* the variable of each vrs entry, for the fault messages */
-    int64_t n_vrs;
+    int64_t n_vrs, n_ops, n_table_slots;
     int64_t *slots, *do_step, *n_signals;
     char ***signals; /* the signals of each loop, for its messages */
     double *initial, *values_now;
@@ -121,7 +125,7 @@ typedef struct System {
 /* ------------------------------------------------------------------ the plan file */
 
 typedef struct {
-    char *text, *pos;
+    char *text, *pos, *end; /* end: the text's NUL */
     Component *c;
 } Reader;
 
@@ -159,7 +163,9 @@ static int read_int(Reader *r, int64_t *out) {
 
 static int read_count(Reader *r, const char *word, int64_t *out) {
     if (!expect(r, word) || !read_int(r, out)) return 0;
-    if (*out < 0 || *out > 100000000) return bad_plan(r, "a count is out of range");
+    /* each counted entry takes a token or more: a count beyond the tokens left is corrupt
+     * (and allocates nothing) */
+    if (*out < 0 || *out > (r->end - r->pos + 1) / 2) return bad_plan(r, "a count is out of range");
     return 1;
 }
 
@@ -225,13 +231,18 @@ static int read_array_int(Reader *r, const char *word, int64_t *n, int64_t **out
     return 1;
 }
 
-static int check_instance(Reader *r, System *s, int64_t instance) {
-    if (instance >= 0 && instance < s->n_instances) return 1;
-    return bad_plan(r, "an instance index is out of range");
+/* a value reference: an unsigned 32-bit integer (checked against its FMU in validate_plan) */
+static int read_vr(Reader *r, fmi2ValueReference *out) {
+    int64_t vr;
+    if (!read_int(r, &vr)) return 0;
+    if (vr < 0 || vr > (int64_t)UINT32_MAX) return bad_plan(r, "a value reference is malformed");
+    *out = (fmi2ValueReference)vr;
+    return 1;
 }
 
+/* the tables, as written (orchestrator.system_fmu.plan_text); validate_plan checks them */
 static int read_plan(System *s, Reader *r) {
-    int64_t version, k, j, n_ops, n_vrs, n_slots_table, n_do_step;
+    int64_t version, k, j;
     EnginePlan *p = &s->plan;
     if (!expect(r, PLAN_MAGIC) || !read_int(r, &version)) return 0;
     if (version != PLAN_VERSION) return bad_plan(r, "written by another version of telecosim");
@@ -240,8 +251,6 @@ static int read_plan(System *s, Reader *r) {
         !expect(r, "stall_ratio") || !read_double(r, &p->stall_ratio) ||
         !expect(r, "divergence_bound") || !read_double(r, &p->bound))
         return 0;
-    if (!(p->bound > 0.0)) return bad_plan(r, "the divergence bound is not positive");
-    if (!(p->step > 0.0)) return bad_plan(r, "the step is not positive");
     if (!read_count(r, "instances", &s->n_instances) || !ALLOC(s->nested, s->n_instances)) return 0;
     for (k = 0; k < s->n_instances; k++) {
         Nested *m = &s->nested[k];
@@ -252,16 +261,16 @@ static int read_plan(System *s, Reader *r) {
     }
     if (!read_count(r, "values", &s->n_values) || !ALLOC(s->values, s->n_values)) return 0;
     for (k = 0; k < s->n_values; k++)
-        if (!read_value(r, &s->values[k]) || !check_instance(r, s, s->values[k].instance)) return 0;
+        if (!read_value(r, &s->values[k])) return 0;
     if (!read_count(r, "slots", &p->n_slots) || !ALLOC(s->initial, p->n_slots) ||
         !ALLOC(s->values_now, p->n_slots))
         return 0;
     for (k = 0; k < p->n_slots; k++)
         if (!read_double(r, &s->initial[k])) return 0;
-    if (!read_count(r, "ops", &n_ops) || !expect(r, "point") || !read_int(r, &p->n_point) ||
-        !ALLOC(s->ops, n_ops))
+    if (!read_count(r, "ops", &s->n_ops) || !expect(r, "point") || !read_int(r, &p->n_point) ||
+        !ALLOC(s->ops, s->n_ops))
         return 0;
-    for (k = 0; k < n_ops; k++) {
+    for (k = 0; k < s->n_ops; k++) {
         EngineOp *op = &s->ops[k];
         if (!read_int(r, &op->kind) || !read_int(r, &op->instance) || !read_int(r, &op->count) ||
             !read_int(r, &op->offset))
@@ -280,84 +289,46 @@ static int read_plan(System *s, Reader *r) {
         for (j = 0; j < s->n_signals[k]; j++)
             if (!(s->signals[k][j] = read_string(r, 0))) return 0;
     }
-    if (!read_count(r, "vrs", &n_vrs) || !ALLOC(s->vrs, n_vrs)) return 0;
-    for (k = 0; k < n_vrs; k++) {
-        int64_t vr;
-        if (!read_int(r, &vr)) return 0;
-        s->vrs[k] = (fmi2ValueReference)vr;
-    }
-    s->n_vrs = n_vrs;
-    if (!read_count(r, "names", &k) || k != n_vrs || !ALLOC(s->vr_names, n_vrs))
-        return k == n_vrs ? 0 : bad_plan(r, "the names do not match the value references");
-    for (k = 0; k < n_vrs; k++)
+    if (!read_count(r, "vrs", &s->n_vrs) || !ALLOC(s->vrs, s->n_vrs)) return 0;
+    for (k = 0; k < s->n_vrs; k++)
+        if (!read_vr(r, &s->vrs[k])) return 0;
+    if (!read_count(r, "names", &k)) return 0;
+    if (k != s->n_vrs) return bad_plan(r, "the names do not match the value references");
+    if (!ALLOC(s->vr_names, s->n_vrs)) return 0;
+    for (k = 0; k < s->n_vrs; k++)
         if (!(s->vr_names[k] = read_string(r, 0))) return 0;
-    if (!read_array_int(r, "table_slots", &n_slots_table, &s->slots) ||
-        !read_array_int(r, "do_step", &n_do_step, &s->do_step))
+    if (!read_array_int(r, "table_slots", &s->n_table_slots, &s->slots) ||
+        !read_array_int(r, "do_step", &p->n_do_step, &s->do_step))
         return 0;
-    /* the checks orchestrator.engine makes before the C code runs */
-    for (k = 0; k < n_slots_table; k++)
-        if (s->slots[k] < 0 || s->slots[k] >= p->n_slots) return bad_plan(r, "a slot index is out of range");
-    for (k = 0; k < n_do_step; k++)
-        if (!check_instance(r, s, s->do_step[k])) return 0;
-    for (k = 0; k < n_ops; k++) {
-        const EngineOp *op = &s->ops[k];
-        if (op->kind == 2) {
-            if (op->offset < 0 || op->offset >= p->n_loops) return bad_plan(r, "a loop index is out of range");
-        } else if (!check_instance(r, s, op->instance) || op->count < 0 || op->offset < 0 ||
-                   op->offset + op->count > n_vrs || op->offset + op->count > n_slots_table) {
-            return bad_plan(r, "an operation is out of range");
-        }
-    }
-    for (k = 0; k < p->n_loops; k++) {
-        const EngineLoop *lp = &s->loops[k];
-        if (lp->m < 1 || lp->first_op < 0 || lp->first_op + lp->n_ops > n_ops || lp->unknowns < 0 ||
-            lp->unknowns + lp->m > n_slots_table || lp->computed < 0 || lp->computed + lp->m > n_slots_table)
-            return bad_plan(r, "a loop is out of range");
-    }
-    if (p->n_point < 0 || p->n_point > n_ops) return bad_plan(r, "the point is out of range");
     if (!read_count(r, "parameters", &s->n_parameters) || !ALLOC(s->parameters, s->n_parameters)) return 0;
     for (k = 0; k < s->n_parameters; k++) {
         Parameter *q = &s->parameters[k];
         char *type = next_token(r);
-        int64_t vr;
         if (!type || strlen(type) != 1 || !strchr("RIBS", type[0])) return bad_plan(r, "a parameter type is malformed");
         q->type = type[0];
-        if (!read_int(r, &vr) || !read_count(r, "targets", &q->n_targets) || !ALLOC(q->targets, q->n_targets))
+        if (!read_vr(r, &q->vr) || !read_count(r, "targets", &q->n_targets) || !ALLOC(q->targets, q->n_targets))
             return 0;
-        q->vr = (fmi2ValueReference)vr;
         for (j = 0; j < q->n_targets; j++) {
-            int64_t instance, nested_vr;
-            if (!read_int(r, &instance) || !read_int(r, &nested_vr) || !check_instance(r, s, instance)) return 0;
-            q->targets[j].instance = instance;
             q->targets[j].type = q->type;
-            q->targets[j].vr = (fmi2ValueReference)nested_vr;
+            if (!read_int(r, &q->targets[j].instance) || !read_vr(r, &q->targets[j].vr)) return 0;
         }
     }
     if (!read_count(r, "inputs", &s->n_inputs) || !ALLOC(s->inputs, s->n_inputs) ||
         !ALLOC(s->input_vr, s->n_inputs) || !ALLOC(s->forwarded, s->n_inputs))
         return 0;
     for (k = 0; k < s->n_inputs; k++) {
-        int64_t vr, instance, nested_vr;
-        if (!read_int(r, &vr) || !read_int(r, &instance) || !read_int(r, &nested_vr) ||
-            !check_instance(r, s, instance))
-            return 0;
-        s->input_vr[k] = (fmi2ValueReference)vr;
-        s->inputs[k].instance = instance;
         s->inputs[k].type = 'R';
-        s->inputs[k].vr = (fmi2ValueReference)nested_vr;
+        if (!read_vr(r, &s->input_vr[k]) || !read_int(r, &s->inputs[k].instance) ||
+            !read_vr(r, &s->inputs[k].vr))
+            return 0;
     }
     if (!read_count(r, "outputs", &s->n_outputs) || !ALLOC(s->output_vr, s->n_outputs) ||
         !ALLOC(s->output_slot, s->n_outputs))
         return 0;
-    for (k = 0; k < s->n_outputs; k++) {
-        int64_t vr;
-        if (!read_int(r, &vr) || !read_int(r, &s->output_slot[k])) return 0;
-        if (s->output_slot[k] < 0 || s->output_slot[k] >= p->n_slots) return bad_plan(r, "an output slot is out of range");
-        s->output_vr[k] = (fmi2ValueReference)vr;
-    }
+    for (k = 0; k < s->n_outputs; k++)
+        if (!read_vr(r, &s->output_vr[k]) || !read_int(r, &s->output_slot[k])) return 0;
     if (!expect(r, "end")) return 0;
     p->n_instances = s->n_instances;
-    p->n_do_step = n_do_step;
     p->n_record = 0;
     p->n_steps = 0; /* unused: the system FMU runs the point and the step itself */
     p->ops = s->ops;
@@ -366,6 +337,83 @@ static int read_plan(System *s, Reader *r) {
     p->slots = s->slots;
     p->do_step = s->do_step;
     p->record = NULL;
+    return 1;
+}
+
+/* ---- the checks of every field: nothing the engine or this model indexes is out of range,
+ * no loop can run forever (the checks orchestrator.engine's Tables.check makes, and more) ---- */
+
+static const int CAUSALITY_OF_R[N_R + 1] = CAUSALITY_R;
+static const int CAUSALITY_OF_I[N_I + 1] = CAUSALITY_I;
+static const int CAUSALITY_OF_B[N_B + 1] = CAUSALITY_B;
+static const int CAUSALITY_OF_S[N_S + 1] = CAUSALITY_S;
+
+/* 1 when vr is a variable of the system of type (R, I, B, S) and causality; else 0 */
+static int own_variable(char type, fmi2ValueReference vr, int causality) {
+    int64_t v = vr;
+    switch (type) {
+    case 'R': return v < N_R && CAUSALITY_OF_R[v] == causality;
+    case 'I': return v < N_I && CAUSALITY_OF_I[v] == causality;
+    case 'B': return v < N_B && CAUSALITY_OF_B[v] == causality;
+    default: return v < N_S && CAUSALITY_OF_S[v] == causality;
+    }
+}
+
+/* 0 <= first and first + n <= size, without overflow (n >= 0) */
+static int within(int64_t first, int64_t n, int64_t size) {
+    return first >= 0 && n >= 0 && first <= size && n <= size - first;
+}
+
+static int index_ok(int64_t index, int64_t size) { return index >= 0 && index < size; }
+
+static int validate_plan(const System *s, Reader *r) {
+    const EnginePlan *p = &s->plan;
+    int64_t k, j;
+    if (!isfinite(p->start)) return bad_plan(r, "the start time is not finite");
+    if (!(p->step > 0.0) || !isfinite(p->step)) return bad_plan(r, "the step is not a finite positive number");
+    if (!(p->bound > 0.0)) return bad_plan(r, "the divergence bound is not positive");
+    if (!(p->perturbation > 0.0) || !isfinite(p->perturbation) || !(p->stall_ratio > 0.0) ||
+        !isfinite(p->stall_ratio))
+        return bad_plan(r, "the Newton settings are not finite positive numbers");
+    for (k = 0; k < s->n_values; k++)
+        if (!index_ok(s->values[k].instance, s->n_instances)) return bad_plan(r, "a value's instance is out of range");
+    for (k = 0; k < s->n_table_slots; k++)
+        if (!index_ok(s->slots[k], p->n_slots)) return bad_plan(r, "a slot index is out of range");
+    for (k = 0; k < p->n_do_step; k++)
+        if (!index_ok(s->do_step[k], s->n_instances)) return bad_plan(r, "a stepped instance is out of range");
+    if (!within(0, p->n_point, s->n_ops)) return bad_plan(r, "the point is out of range");
+    for (k = 0; k < s->n_ops; k++) {
+        const EngineOp *op = &s->ops[k];
+        if (op->kind == OP_LOOP) {
+            if (k >= p->n_point) return bad_plan(r, "a loop's operation is itself a loop");
+            if (!index_ok(op->offset, p->n_loops)) return bad_plan(r, "a loop index is out of range");
+        } else if ((op->kind != OP_GET && op->kind != OP_SET) || !index_ok(op->instance, s->n_instances) ||
+                   !within(op->offset, op->count, s->n_vrs) || !within(op->offset, op->count, s->n_table_slots)) {
+            return bad_plan(r, "an operation is out of range");
+        }
+    }
+    for (k = 0; k < p->n_loops; k++) {
+        const EngineLoop *lp = &s->loops[k];
+        if (lp->m < 1 || !within(lp->first_op, lp->n_ops, s->n_ops) || lp->first_op < p->n_point ||
+            !within(lp->unknowns, lp->m, s->n_table_slots) || !within(lp->computed, lp->m, s->n_table_slots))
+            return bad_plan(r, "a loop is out of range");
+        if (lp->max_iterations < 0 || !(lp->tolerance >= 0.0) || !isfinite(lp->tolerance))
+            return bad_plan(r, "a loop's max_iterations or tolerance is negative or not finite");
+    }
+    for (k = 0; k < s->n_parameters; k++) {
+        const Parameter *q = &s->parameters[k];
+        if (!own_variable(q->type, q->vr, CAUS_PARAMETER))
+            return bad_plan(r, "a parameter's value reference is not a parameter of the system");
+        for (j = 0; j < q->n_targets; j++)
+            if (!index_ok(q->targets[j].instance, s->n_instances))
+                return bad_plan(r, "a parameter's instance is out of range");
+    }
+    for (k = 0; k < s->n_inputs; k++)
+        if (!own_variable('R', s->input_vr[k], CAUS_INPUT) || !index_ok(s->inputs[k].instance, s->n_instances))
+            return bad_plan(r, "an input is not a Real input of the system, or its instance is out of range");
+    for (k = 0; k < s->n_outputs; k++)
+        if (!own_variable('R', s->output_vr[k], CAUS_OUTPUT) || !index_ok(s->output_slot[k], p->n_slots))
+            return bad_plan(r, "an output is not a Real output of the system, or its slot is out of range");
     return 1;
 }
 
@@ -624,8 +672,9 @@ int model_instantiate(Component *c) {
     free(path);
     if (!text) return 1;
     reader.text = reader.pos = text;
+    reader.end = text + strlen(text);
     reader.c = c;
-    k = read_plan(s, &reader);
+    k = read_plan(s, &reader) && validate_plan(s, &reader);
     free(text);
     if (!k) return 1;
     if (!ALLOC(s->instances, s->n_instances) || !ALLOC(s->stats, s->plan.n_loops)) return 1;
@@ -784,7 +833,9 @@ int model_step(Component *c, double t, double h) {
     double n = floor(h / s->plan.step + 0.5);
     int64_t j, steps = (int64_t)n;
     (void)t;
-    if (!(n >= 1.0) || fabs(n * s->plan.step - h) > 1e-9 * h) {
+    /* within rounding of a whole multiple n >= 0 of the step (relative to the larger of the
+     * two, so a master's last sliver of 1e-13 s, n = 0, is no step: the point stays) */
+    if (!(n >= 0.0) || fabs(n * s->plan.step - h) > STEP_ROUNDING * fmax(h, s->plan.step)) {
         log_error(c, "fmi2DoStep: the communication step %.17g s is not a whole multiple of the "
                   "system's step %.17g s (the plan runs at that step: use it, or a multiple of it)",
                   h, s->plan.step);
