@@ -41,6 +41,13 @@ FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wl,-z,defs", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Werror", "-D_POSIX_C_SOURCE=200809L"]
 FMI_HEADER_FILES = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+SANITIZE = "TELECOSIM_SANITIZE"
+"""Environment variable: when set (not empty, not ``0``), every C build (the FMUs, the compiled
+master, the system FMU) adds :data:`SANITIZE_FLAGS` (docs/ci.md, "Sanitizers"); the flags are
+part of each build's hash, so such a build never passes for an ordinary one. Use it with
+``TELECOSIM_CACHE_DIR`` (a folder of its own)."""
+SANITIZE_FLAGS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=undefined",
+                  "-fno-omit-frame-pointer", "-g"]
 #: Where in an FMU the build keeps the hash of its sources and of its compiled library.
 BUILD_HASH, BINARY_HASH = "sources/build.hash", "sources/binary.sha256"
 
@@ -54,6 +61,13 @@ class BuildResult:
     name: str
     fmu: Path
     rebuilt: bool
+
+
+def compiler_flags(flags: list[str]) -> list[str]:
+    """``flags``, with :data:`SANITIZE_FLAGS` when :data:`SANITIZE` is set."""
+    if os.environ.get(SANITIZE, "") not in ("", "0"):
+        return [*flags, *SANITIZE_FLAGS]
+    return list(flags)
 
 
 def _sources(folder: Path) -> list[Path]:
@@ -89,7 +103,7 @@ def source_hash(name, runtime: bool = True) -> str:
     for header in FMI_HEADER_FILES:  # compiled in too (they come with fmpy)
         digest.update(header.encode())
         digest.update((FMI_HEADERS / header).read_bytes())
-    digest.update(" ".join(CFLAGS).encode())
+    digest.update(" ".join(compiler_flags(CFLAGS)).encode())
     return digest.hexdigest()
 
 
@@ -162,14 +176,15 @@ def build_fmu(folder: Path, target: Path, force: bool = False, runtime: bool = T
         (src / "vr.h").write_text(c_header(spec))
         (src / "spec.toml").write_text(spec.path.read_text())
         c_files = sorted(p.name for p in src.glob("*.c"))
-        user_flags = [f for f in CFLAGS if f != "-Werror"]  # another gcc may warn about more
+        flags = compiler_flags(CFLAGS)
+        user_flags = [f for f in flags if f != "-Werror"]  # another gcc may warn about more
         (src / "build.sh").write_text(
             "#!/bin/sh\n# Rebuild the shared library of this FMU from its sources (Linux, gcc).\n"
             f"cd \"$(dirname \"$0\")\" && gcc {' '.join(user_flags)} -I. -o {name}.so {' '.join(c_files)} -lm\n")
         (src / "build.hash").write_text(source_hash(folder, runtime))
         binary = tmp / binary_name(name)
         binary.parent.mkdir(parents=True)
-        command = ["gcc", *CFLAGS, f"-I{src}", "-o", str(binary), *[str(src / f) for f in c_files], "-lm"]
+        command = ["gcc", *flags, f"-I{src}", "-o", str(binary), *[str(src / f) for f in c_files], "-lm"]
         result = run_compiler(command)
         if result.returncode != 0:
             raise BuildError(f"gcc failed for component {name} ({folder}). Fix: correct its C "

@@ -37,7 +37,8 @@ from dataclasses import replace
 from pathlib import Path, PurePosixPath
 from urllib.parse import quote
 
-from .build import CFLAGS, COMMON_DIR, FMI_HEADER_FILES, FMI_HEADERS, BuildError, build_component, run_compiler
+from .build import (CFLAGS, COMMON_DIR, FMI_HEADER_FILES, FMI_HEADERS, BuildError, build_component,
+                    compiler_flags, run_compiler)
 from .config import ConfigError
 from .engine import Tables
 from .graph import feedthrough_graph
@@ -252,12 +253,13 @@ def export_fmu(config, target, overrides=()) -> Path:
             shutil.copy2(FMI_HEADERS / header, src / header)
         (src / "vr.h").write_text(c_header(spec))
         c_files = sorted(p.name for p in src.glob("*.c"))
-        flags = [f for f in SYSTEM_CFLAGS if f != "-Werror"]
+        system_flags = compiler_flags(SYSTEM_CFLAGS)
+        flags = [f for f in system_flags if f != "-Werror"]
         (src / "build.sh").write_text(
             "#!/bin/sh\n# Rebuild the shared library of this FMU from its sources (Linux, gcc).\n"
             f"cd \"$(dirname \"$0\")\" && gcc {' '.join(flags)} -I. -o {model}.so {' '.join(c_files)} -lm -ldl\n")
         binary = Path(tmp) / f"{model}.so"
-        result = run_compiler(["gcc", *SYSTEM_CFLAGS, f"-I{src}", "-o", str(binary),
+        result = run_compiler(["gcc", *system_flags, f"-I{src}", "-o", str(binary),
                                *[str(src / f) for f in c_files], "-lm", "-ldl"])
         if result.returncode != 0:
             raise BuildError(f"gcc failed for the system FMU of {config}:\n{result.stderr}")

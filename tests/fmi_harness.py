@@ -7,7 +7,8 @@ here, in a subprocess::
 
     python tests/fmi_harness.py JOB.json     # prints one JSON line per case, then "done"
 
-A job is ``{"kind": "states" | "calls" | "plans", "fmu": PATH, ...}`` (see :func:`main`).
+A job is ``{"kind": "states" | "calls" | "plans" | "engine", "fmu": PATH, ...}`` (the ``job_*``
+functions say what each takes).
 
 A serialised telecosim FMU state is (components/common/fmu_state.c): the magic
 ``TCSIMST3``, the GUID with its NUL, the size of ``StateValues`` (size_t), the ``StateValues``
@@ -172,6 +173,7 @@ def _numbers(values: dict) -> dict:
 
 CALLS = ("set_input", "set_parameter", "get", "step", "zero_step", "bad_step", "state_roundtrip",
          "terminate", "reset", "enter_init", "exit_init", "bad_vr", "nan_input", "setup", "derivative")
+CALL_WEIGHTS = (6, 2, 6, 8, 1, 1, 2, 1, 1, 1, 1, 1, 1, 1, 2)  # legal calls more often
 
 
 def job_calls(job: dict):
@@ -190,8 +192,15 @@ def job_calls(job: dict):
         for n in range(job["sequences"]):
             inst = fmu.instance(f"fuzz{n}", initialize=False)
             s, t, refused = inst.slave, 0.0, 0
+            if rng.random() < 0.8:  # mostly from a legal initialisation, so that steps run
+                s.setupExperiment(startTime=0.0)
+                s.enterInitializationMode()
+                try:
+                    s.exitInitializationMode()
+                except FMICallException:
+                    refused += 1
             for _ in range(job["length"]):
-                call = rng.choice(CALLS)
+                call = rng.choices(CALLS, weights=CALL_WEIGHTS)[0]
                 try:
                     if call == "set_input" and reals:
                         v = rng.choice(reals)
@@ -302,7 +311,16 @@ def mutate_plan(text: str, rng: random.Random) -> str:
     return " ".join(tokens) + "\n"
 
 
-JOBS = {"states": job_states, "calls": job_calls, "plans": job_plans}
+def job_engine(job: dict):
+    """Each config of ``job["configs"]`` run by the compiled master (``job["overrides"]``)."""
+    from orchestrator.simulate import simulate
+
+    for config in job["configs"]:
+        result = simulate(config, job.get("overrides", []), engine="compiled", progress=False)
+        yield {"config": config, "rows": len(result.times), "error": str(result.error) if result.error else None}
+
+
+JOBS = {"states": job_states, "calls": job_calls, "plans": job_plans, "engine": job_engine}
 
 
 def main(argv: list[str]) -> int:
@@ -314,9 +332,9 @@ def main(argv: list[str]) -> int:
 
 
 def run_job(job: dict, tmp_path: Path, env: dict | None = None, timeout: float = 600.0):
-    """Run ``job`` in a subprocess; ``(results, completed process)``; ``results`` stops at a
-    crash (the process's stderr then says why)."""
-    spec = tmp_path / f"job-{job['kind']}-{Path(job['fmu']).stem}.json"
+    """Run ``job`` in a subprocess: ``(results, completed process, done)``; ``results`` stops
+    at a crash and ``done`` is False (the process's stderr says why)."""
+    spec = tmp_path / f"job-{job['kind']}-{Path(job.get('fmu', 'engine')).stem}.json"
     spec.write_text(json.dumps(job))
     proc = subprocess.run([sys.executable, __file__, str(spec)], capture_output=True, text=True,
                           env=env, timeout=timeout)

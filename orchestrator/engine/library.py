@@ -14,7 +14,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..build import FMI_HEADERS, BuildError, run_compiler
+from ..build import FMI_HEADERS, BuildError, compiler_flags, run_compiler
 from ..paths import engine_cache_dir
 
 SOURCE = Path(__file__).with_name("engine.c")
@@ -29,7 +29,7 @@ def library_path() -> Path:
     """Path of the library built from the current ``engine.c`` (it may not exist yet)."""
     digest = hashlib.sha256(SOURCE.read_bytes())
     digest.update(HEADER.read_bytes())
-    digest.update(" ".join(CFLAGS).encode())
+    digest.update(" ".join(compiler_flags(CFLAGS)).encode())
     for header in HEADERS:
         digest.update((FMI_HEADERS / header).read_bytes())
     return engine_cache_dir() / f"engine-{digest.hexdigest()[:16]}.so"
@@ -57,7 +57,7 @@ def build_engine(force: bool = False) -> tuple[Path, bool]:
     cache.mkdir(parents=True, exist_ok=True)
     fd, partial = tempfile.mkstemp(prefix="engine-", suffix=".so.part", dir=cache)
     os.close(fd)
-    command = ["gcc", *CFLAGS, f"-I{HEADER.parent}", f"-I{FMI_HEADERS}", "-o", partial, str(SOURCE), "-lm"]
+    command = ["gcc", *compiler_flags(CFLAGS), f"-I{HEADER.parent}", f"-I{FMI_HEADERS}", "-o", partial, str(SOURCE), "-lm"]
     try:
         result = run_compiler(command)
         if result.returncode != 0:

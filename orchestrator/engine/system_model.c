@@ -47,6 +47,14 @@
 #include "engine.h"
 #include "runtime.h"
 
+/* AddressSanitizer refuses RTLD_DEEPBIND (docs/ci.md, "Sanitizers"): a sanitised build does
+ * without it (the nested libraries' own symbols are hidden or first in their local scope) */
+#ifdef __SANITIZE_ADDRESS__
+#define DEEPBIND 0
+#else
+#define DEEPBIND RTLD_DEEPBIND
+#endif
+
 #define PLAN_FILE "system.plan"
 #define PLAN_MAGIC "telecosim-system-plan"
 #define PLAN_VERSION 2
@@ -531,7 +539,7 @@ static int load_nested(Component *c, System *s, int64_t k) {
         goto done;
     }
     if (!copy_file(c, library, m->copy)) goto done;
-    m->library = dlopen(m->copy, RTLD_NOW | RTLD_LOCAL | RTLD_DEEPBIND);
+    m->library = dlopen(m->copy, RTLD_NOW | RTLD_LOCAL | DEEPBIND);
     if (!m->library) {
         log_error(c, "%s: cannot load %s: %s", m->name, library, dlerror());
         goto done;
