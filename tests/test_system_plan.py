@@ -9,7 +9,6 @@ of the system's arrays, the op offset's bound check overflowed, the loop sub-op 
 kind ran as a Set on instance 99999, and max_iterations = -1 never returned.
 """
 
-import shutil
 import warnings
 
 import numpy as np
@@ -121,10 +120,8 @@ def test_a_rounding_sliver_is_no_step_and_a_step_within_rounding_is_one(eye_fmu)
     names = list(expected.names)
     with Fmu(str(eye_fmu)) as fmu:
         inst = fmu.instance("sliver")
-        s, refs = inst.slave, [fmu.variable(n).valueReference for n in names] if hasattr(fmu, "variable") else None
-        if refs is None:
-            by_name = {v.name: v.valueReference for v in fmu.description.modelVariables}
-            refs = [by_name[n] for n in names]
+        by_name = {v.name: v.valueReference for v in fmu.description.modelVariables}
+        s, refs = inst.slave, [by_name[n] for n in names]
         rows, t, h = [s.getReal(refs)], 0.0, 1e-3
         for k in range(200):
             step = h * (1 + 4e-13 * (-1) ** k)  # within rounding of the step, both ways
