@@ -262,7 +262,7 @@ def test_the_device_under_a_held_force_converges_to_the_continuous_hand_at_first
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConfigWarning)  # hsi.f_m unconnected: the held input
             loop = sampled_loop(load(config))
-        assert loop.state_names == ["hsi.x_m", "hsi.xdot_m"]
+        assert loop.state_names == ["hsi.x_handle", "hsi.xdot_handle"]
         held = loop.B[:, [loop.input_names.index("hsi.f_m")]]
         errors.append(np.linalg.norm(loop.A - phi) + np.linalg.norm(held - gamma) / h)
     assert_first_order(errors)

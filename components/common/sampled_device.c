@@ -131,3 +131,16 @@ int device_advance(Component *c, Device *d, double t0, double t, double h, doubl
     }
     return 0;
 }
+
+int device_state_valid(Component *c, const Device *d) {
+    if (d->velocity != I(velocity))
+        return state_invalid(c, "velocity estimate %d differs from the velocity parameter's", d->velocity);
+    if (!(d->m > 0.0) || !(d->b >= 0.0) || !(d->f_c >= 0.0) || !(d->cpm >= 0.0) || !(d->f_max >= 0.0) ||
+        !(d->T_s >= 0.0) || !isfinite(d->m + d->b + d->f_c + d->cpm + d->f_max + d->T_s))
+        return state_invalid(c, "the device's mass, friction or options are out of their ranges");
+    if (!(d->samples >= 0.0) || d->samples != floor(d->samples) || !isfinite(d->samples) ||
+        !(d->since >= 0.0) || !isfinite(d->since))
+        return state_invalid(c, "the device's sample count %g or time since a sample %g is malformed",
+                             d->samples, d->since);
+    return 1;
+}

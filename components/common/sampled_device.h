@@ -61,4 +61,9 @@ double device_next_period(const Device *d, double h);
 int device_advance(struct Component *c, Device *d, double t0, double t, double h, double u0,
                    double u1);
 
+/* a deserialised state (model_state_valid): 1 when d's velocity estimate is the velocity
+ * parameter's, its options and mass are what device_setup accepts and its sample count is a
+ * whole number >= 0; else 0 after state_invalid */
+int device_state_valid(struct Component *c, const Device *d);
+
 #endif
