@@ -2,6 +2,7 @@
 two masters bit for bit, the substep semantics against single-rate runs, faults in a substep."""
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from orchestrator.plan import SignalError, SolveLoop, make_plan
 from orchestrator.simulate import SimulationError, load, simulate
 from orchestrator.system import ConfigWarning, load_system
 
-EYE = CONFIGS_DIR / "eye_surgery.toml"
+EYE = Path(__file__).parent / "data" / "eye_single_rate.toml"  # trapezoid, single rate
 FAST = ["simulation.substeps.human=10", "simulation.substeps.hsi=10"]
 SHORT = ["simulation.stop=0.3"]
 
@@ -363,7 +364,7 @@ def test_the_system_fmu_carries_the_substeps_bit_for_bit(multirate_fmu, step):
 
 @pytest.mark.parametrize("edit, message", [
     (lambda line: "0" + line[line.index(" "):], "a group's substeps are out of range"),
-    (lambda line: line.rsplit(" ", 1)[0] + " 99", "an instance index is out of range"),
+    (lambda line: line.rsplit(" ", 1)[0] + " 99", "a group's instance is out of range"),
     (lambda line: line.split(" ", 1)[0] + " 0 " + line.split(" ", 2)[2], "a group's operations are out of range"),
     (lambda line: line.replace(" steps 2 ", " steps 1 "), "expected 'parameters'"),
 ], ids=["n-zero", "instance", "first-op", "count"])
