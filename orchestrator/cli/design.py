@@ -361,7 +361,7 @@ def default_certificate(system) -> str:
 
 def _what_would_pass(config, overrides, cls: str, settings, supply, prepared, margin: float) -> list:
     """Changes of the loop under which the design set has a sampled-certified member: a faster
-    rate, a more damped device (each alone)."""
+    rate, a more damped or heavier device, a filtered velocity estimate (each alone)."""
     from ..analysis.certificate import sides
     from ..optimize.sampled import NoSampledDesign, sampled_optimum
 
@@ -371,12 +371,17 @@ def _what_would_pass(config, overrides, cls: str, settings, supply, prepared, ma
               for f in (2, 4, 10)]
     trials += [(f"{hsi.key}.b_d = {float(hsi.value('b_d')) * f:g} N s/m (device damping x{f:g})",
                 [f"{hsi.key}.b_d={float(hsi.value('b_d')) * f!r}"]) for f in (2, 5, 10, 50)]
+    trials += [(f"{hsi.key}.m_d = {float(hsi.value('m_d')) * f:g} kg (a handle {f:g}x as heavy: the held "
+                "force's shortage of passivity is about h / (2 m_d))",
+                [f"{hsi.key}.m_d={float(hsi.value('m_d')) * f!r}"]) for f in (2, 5, 10)]
+    trials += [(f"{hsi.key}.velocity = \"filtered\", f_c = {fc:g} Hz (the velocity estimate low-passed)",
+                [f'{hsi.key}.velocity="filtered"', f"{hsi.key}.f_c={fc!r}"]) for fc in (50.0, 200.0)]
     found = []
     for text, extra in trials:
         try:
             sampled_optimum(cls, sides(load_system(config, list(overrides) + extra)), prepared, supply,
                             settings["bounds"], settings["b_max"], margin)
-        except (NoSampledDesign, ValueError):
+        except (NoSampledDesign, ValueError, ConfigError):  # not certified, or a change the loop refuses
             continue
         found.append(text)
     return found
@@ -402,8 +407,8 @@ def _optimize_sampled(config, doc, system, settings, env_idx, prepared, out_dir:
     except NoSampledDesign as exc:
         would = _what_would_pass(config, overrides, cls, settings, supply, prepared, margin)
         fix = ("one of these passes: " + "; ".join(would)) if would else (
-            "no faster rate (to 10x) or device damping (to 50x) alone helps: try --class free or a "
-            "smaller --margin")
+            "no faster rate (to 10x), device damping (to 50x), heavier handle (to 10x) or velocity "
+            "filter alone helps: try --class free or a smaller --margin")
         raise doc.error(f"{exc} (margin >= {margin:g}, {cut.delay_steps} steps round trip at "
                         f"{1 / cut.h:g} Hz).", "optimize.class", fix) from None
     c = best.certificate
