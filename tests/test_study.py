@@ -299,9 +299,9 @@ kind = "python"
 
 
 def test_unreachable_scheduler_leaves_no_store(tmp_path, monkeypatch):
-    from orchestrator.study import execute
+    from orchestrator.study import cluster
 
-    monkeypatch.setattr(execute, "CONNECT_TIMEOUT", 2.0)   # nothing listens there: fail fast
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 2.0)   # nothing listens there: fail fast
     study = load_study(write_study(tmp_path, n=2))
     with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
         run_study(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", progress=False)

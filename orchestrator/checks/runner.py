@@ -9,7 +9,8 @@ this process; when one of them fails, the co-simulation they read is written to
 (:mod:`orchestrator.study`): base config, one parameter, a ``python`` task
 (:func:`~orchestrator.checks.evaluate.study_task`), its store in
 ``OUT/<config>/<check>/results.sqlite``. With ``workers > 1`` it runs on a Dask
-:func:`~orchestrator.study.execute.local_cluster` (started once, shared by every axis), else its
+:func:`~orchestrator.study.cluster.local_cluster` (started once, shared by every axis), or on
+an existing scheduler (``scheduler``, plain or TLS: :mod:`orchestrator.study.cluster`), else its
 batch runs in this process (:func:`orchestrator.study.tasks.run_batch`, what a Dask worker runs):
 the same task function either way, so the results are the same.
 
@@ -210,7 +211,8 @@ def _subdir(label: str) -> Path:
 # ---------------------------------------------------------------- running
 
 def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden: bool = False,
-               on_config=None, log=None) -> Report:
+               on_config=None, log=None, scheduler: str | None = None, tls=None,
+               dashboard: str | None = None) -> Report:
     """Run the checks of every config named by ``paths``.
 
     Parameters
@@ -230,6 +232,13 @@ def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden
         Called with each :class:`ConfigReport` as soon as it is done.
     log : callable, optional
         One-line status messages (the Dask cluster).
+    scheduler : str, optional
+        Address of a running Dask scheduler the points of ``over`` axes run on (instead of a
+        local cluster).
+    tls : orchestrator.study.cluster.Tls, optional
+        The client's credentials for a ``tls://`` scheduler.
+    dashboard : str, optional
+        ``HOST:PORT`` of the local cluster's dashboard (default: 127.0.0.1, any free port).
 
     Returns
     -------
@@ -242,7 +251,8 @@ def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden
         :class:`ConfigReport`).
     """
     files = discover(paths, log)
-    runner = _Runner(Path(out) if out else DEFAULT_OUT, workers, update_golden, log)
+    runner = _Runner(Path(out) if out else DEFAULT_OUT, workers, update_golden, log, scheduler,
+                     tls, dashboard)
     began = time.perf_counter()
     reports = []
     try:
@@ -274,9 +284,11 @@ def _json(value):
 
 
 class _Runner:
-    def __init__(self, out: Path, workers: int, update_golden: bool, log):
+    def __init__(self, out: Path, workers: int, update_golden: bool, log, scheduler=None,
+                 tls=None, dashboard=None):
         self.out, self.workers, self.update_golden = out, int(workers), update_golden
         self.log = log or (lambda message: None)
+        self.scheduler, self.tls, self.dashboard = scheduler, tls, dashboard
         self._client = self._cluster = None
         self._used = set()
 
@@ -287,10 +299,13 @@ class _Runner:
             self._client = self._cluster = None
 
     def _address(self) -> str:
+        if self.scheduler:
+            return self.scheduler
         if self._cluster is None:
-            from ..study.execute import local_cluster
+            from ..study.cluster import LOCAL_DASHBOARD, local_cluster
 
-            self._client, self._cluster = local_cluster(self.workers, 1, True, self.log)
+            self._client, self._cluster = local_cluster(self.workers, 1, True, self.log,
+                                                        self.dashboard or LOCAL_DASHBOARD)
         return self._cluster.scheduler_address
 
     def config(self, path: Path, overrides, searched: bool) -> ConfigReport:
@@ -404,8 +419,9 @@ class _Runner:
         store = where / STORE_NAME
         if store.exists():  # a previous `telecosim check`: its points are recomputed
             store.unlink()
-        if self.workers > 1:
-            run_study(study, where, scheduler=self._address(), progress=False, plots=False)
+        if self.scheduler or self.workers > 1:
+            run_study(study, where, scheduler=self._address(), tls=self.tls, progress=False,
+                      plots=False)
         else:
             items = [(i, p, study.overrides(p), point_seed(study.seed, i))
                      for i, p in enumerate(study.points())]

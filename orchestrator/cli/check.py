@@ -15,7 +15,7 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import click  # noqa: E402
 
-from .common import out_option, overrides_option, user_errors  # noqa: E402
+from .common import cluster_options, out_option, overrides_option, user_errors  # noqa: E402
 
 STATUS = {"pass": "PASS", "fail": "FAIL", "error": "ERROR"}
 
@@ -47,12 +47,13 @@ def _echo_config(report) -> None:
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="1: run in this process; N > 1: the points of checks with an `over` axis on a "
                    "local Dask cluster of N workers (as studies run).")
+@cluster_options
 @click.option("--update-golden", is_flag=True,
               help="Write the reference files of the golden checks (with the config and FMU "
                    "hashes) instead of comparing with them.")
 @overrides_option()
 @user_errors
-def check(paths, junit, out, workers, update_golden, overrides):
+def check(paths, junit, out, workers, cluster, update_golden, overrides):
     """Evaluate the [checks] of the configs PATH... (configs, or folders of them searched
     recursively; study files are skipped), print a table and write a JUnit XML report.
 
@@ -61,10 +62,14 @@ def check(paths, junit, out, workers, update_golden, overrides):
     """
     from ..checks import run_checks, write_junit, write_summary
 
+    if cluster["scheduler"] and workers > 1:
+        raise click.UsageError("--workers sizes the local cluster; with --scheduler the "
+                               "cluster's own workers run the points of `over` axes.")
+
     out = Path(out or "out/checks")
     report = run_checks(paths, out=out, workers=workers, overrides=overrides,
                         update_golden=update_golden, on_config=_echo_config,
-                        log=lambda message: click.echo(message, err=True))
+                        log=lambda message: click.echo(message, err=True), **cluster)
     counts = report.counts()
     junit_path = write_junit(report, Path(junit) if junit else out / "junit.xml")
     summary = write_summary(report, out / "checks.json")

@@ -13,7 +13,8 @@ from ..engines import ENGINES
 
 
 def user_errors(func):
-    """Print a user's mistake (config, parameter, file, failed build) as one line, exit 2."""
+    """Print a user's mistake (config, parameter, file, failed build) as one line, exit 2; a
+    Ctrl-C the command does not handle itself (e.g. while it sets up) exits 130, no traceback."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -31,6 +32,9 @@ def user_errors(func):
             click.echo(f"error: {located(f'{what}.', exc.filename)} Fix: check the path and its "
                        "permissions (or give another --out).", err=True)
             sys.exit(2)
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            sys.exit(130)
 
     return wrapper
 
@@ -50,3 +54,52 @@ def out_option(default_help: str = "[output] dir of the config, else out/<config
 engine_option = click.option(
     "--engine", type=click.Choice(ENGINES), default="auto", show_default=True,
     help="auto: the compiled engine when available, else python (both give identical numbers).")
+
+
+def cluster_options(func):
+    """The options of the Dask cluster a command runs on (``study``, ``check``):
+    ``--scheduler``, the client's TLS files, the local dashboard's address; collected as
+    ``cluster`` (a dict of :func:`orchestrator.study.execute.run_study`'s ``scheduler``,
+    ``tls`` and ``dashboard``)."""
+    from ..study.cluster import LOCAL_DASHBOARD, Tls, check_dashboard
+
+    def dashboard_address(ctx, param, value):
+        try:
+            return check_dashboard(value)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc)) from None
+
+    @functools.wraps(func)
+    def wrapper(*args, scheduler, tls_ca_file, tls_cert, tls_key, dashboard_address, **kwargs):
+        tls = Tls(tls_ca_file, tls_cert, tls_key)
+        if tls.given() and not scheduler:
+            raise click.UsageError("--tls-ca-file/--tls-cert/--tls-key are the client's "
+                                   "credentials for --scheduler tls://HOST:PORT (a local "
+                                   "cluster listens on 127.0.0.1 only).")
+        if scheduler and dashboard_address != LOCAL_DASHBOARD:
+            raise click.UsageError("--dashboard-address places the local cluster's dashboard; "
+                                   "with --scheduler the scheduler serves its own.")
+        cluster = {"scheduler": scheduler, "tls": tls if tls.given() else None,
+                   "dashboard": dashboard_address}
+        return func(*args, cluster=cluster, **kwargs)
+
+    options = [
+        click.option("--scheduler", metavar="ADDRESS",
+                     help="Address of a running Dask scheduler, tcp://HOST:PORT or "
+                          "tls://HOST:PORT (default: start a local cluster)."),
+        click.option("--tls-ca-file", metavar="PEM",
+                     help="With --scheduler tls://: the CA certificate that signed the "
+                          "scheduler's and workers' certificates."),
+        click.option("--tls-cert", metavar="PEM",
+                     help="With --scheduler tls://: this client's certificate (it may hold "
+                          "the key too)."),
+        click.option("--tls-key", metavar="PEM",
+                     help="With --scheduler tls://: this client's private key."),
+        click.option("--dashboard-address", metavar="HOST:PORT", default=LOCAL_DASHBOARD,
+                     show_default=True, callback=dashboard_address,
+                     help="Where the local cluster's Dask dashboard listens (it has no login): "
+                          "this machine only by default; e.g. :8787 serves every interface."),
+    ]
+    for option in reversed(options):
+        wrapper = option(wrapper)
+    return wrapper

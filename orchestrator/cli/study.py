@@ -7,13 +7,12 @@ import sys
 
 import click
 
-from .common import overrides_option, user_errors
+from .common import cluster_options, overrides_option, user_errors
 
 
 @click.command("study")
 @click.argument("study_file", metavar="STUDY", type=click.Path(dir_okay=False))
-@click.option("--scheduler", metavar="ADDRESS",
-              help="Address of a running Dask scheduler (default: start a local cluster).")
+@cluster_options
 @click.option("--workers", type=click.IntRange(min=1, max=1024),
               help="Local worker processes (default: [execution] workers, else one per core).")
 @click.option("--threads-per-worker", type=click.IntRange(min=1, max=1024),
@@ -29,7 +28,7 @@ from .common import overrides_option, user_errors
 @click.option("--no-progress", is_flag=True,
               help="No progress bar (it is off anyway when stderr is not a terminal).")
 @user_errors
-def study(study_file, scheduler, workers, threads_per_worker, out, resume, retry_failed,
+def study(study_file, cluster, workers, threads_per_worker, out, resume, retry_failed,
           batch_size, overrides, no_progress):
     """Run the parameter study STUDY (a TOML file) on Dask, store one row per point in
     OUT/results.sqlite and draw its plots."""
@@ -39,12 +38,12 @@ def study(study_file, scheduler, workers, threads_per_worker, out, resume, retry
     definition = load_study(study_file, overrides)
     if retry_failed and not resume:
         raise click.UsageError("--retry-failed needs --resume.")
-    if scheduler and (workers or threads_per_worker):
+    if cluster["scheduler"] and (workers or threads_per_worker):
         raise click.UsageError("--workers and --threads-per-worker size the local cluster; with "
                                "--scheduler the cluster's own workers are used.")
     echo = lambda message: click.echo(message, err=True)  # noqa: E731
     try:
-        run = run_study(definition, out, scheduler=scheduler, workers=workers,
+        run = run_study(definition, out, **cluster, workers=workers,
                         threads_per_worker=threads_per_worker, resume=resume,
                         retry_failed=retry_failed, batch_size=batch_size,
                         progress=not no_progress and sys.stderr.isatty(), log=echo)

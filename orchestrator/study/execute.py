@@ -12,7 +12,6 @@ retried one by one, so that only the point that crashes is recorded as failed.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import time
 from dataclasses import dataclass, field
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError
-from . import kinds
+from . import cluster, kinds
 from .definition import Study, point_seed
 from .store import STORE_NAME, Store
 from .tasks import run_batch
@@ -36,11 +35,6 @@ MAX_BATCH = 1000
 IN_FLIGHT_PER_THREAD = 2
 #: Point durations the automatic size is estimated from (the most recent ones; median).
 DURATION_WINDOW = 200
-
-#: Seconds to wait for the first worker of an existing scheduler.
-WORKER_TIMEOUT = 120.0
-#: Seconds to wait for an existing scheduler to answer.
-CONNECT_TIMEOUT = 30.0
 
 
 @dataclass
@@ -82,8 +76,10 @@ def output_dir(study: Study, out=None) -> Path:
     return Path(out or study.output.get("dir") or Path("out") / "studies" / study.name)
 
 
-def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: int | None = None,
-              threads_per_worker: int | None = None, processes: bool = True,
+def run_study(study: Study, out=None, *, scheduler: str | None = None,
+              tls: cluster.Tls | None = None, dashboard: str = cluster.LOCAL_DASHBOARD,
+              workers: int | None = None, threads_per_worker: int | None = None,
+              processes: bool = True,
               resume: bool = False, retry_failed: bool = False, batch_size: int | None = None,
               progress: bool = True, plots: bool = True, log=None) -> StudyRun:
     """Compute every point of ``study`` not yet stored, then draw its plots.
@@ -97,6 +93,10 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
     scheduler : str, optional
         Address of a running Dask scheduler (e.g. ``tcp://127.0.0.1:8786``); default: start a
         :class:`distributed.LocalCluster`.
+    tls : orchestrator.study.cluster.Tls, optional
+        The client's credentials for a ``tls://`` scheduler (default: Dask's configuration).
+    dashboard : str
+        ``HOST:PORT`` of the local cluster's dashboard (default: 127.0.0.1, any free port).
     workers : int, optional
         Local workers (default ``[execution] workers``, else one per core).
     threads_per_worker : int, optional
@@ -124,7 +124,7 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
     ------
     ConfigError
         On a mistake in the study, an existing store without ``resume``, a store of another
-        study, or a scheduler that cannot be reached.
+        study, a scheduler that cannot be reached, or TLS credentials missing or unreadable.
     KeyboardInterrupt
         Passed on after the cluster is shut down; finished points stay stored.
     """
@@ -157,7 +157,7 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
         if todo:
             start = time.perf_counter()
             result.workers = _compute(study, store, points, todo, scheduler=scheduler,
-                                      workers=workers, threads_per_worker=threads_per_worker,
+                                      tls=tls, dashboard=dashboard, workers=workers, threads_per_worker=threads_per_worker,
                                       processes=processes, batch_size=batch_size,
                                       progress=progress, log=log)
             result.wall_s = time.perf_counter() - start
@@ -250,12 +250,13 @@ class Batcher:
         return ids
 
 
-def _compute(study, store, points, todo, *, scheduler, workers, threads_per_worker, processes,
-             batch_size, progress, log) -> int:
+def _compute(study, store, points, todo, *, scheduler, tls, dashboard, workers,
+             threads_per_worker, processes, batch_size, progress, log) -> int:
     from distributed import as_completed
     from tqdm import tqdm
 
-    client, cluster = _connect(study, scheduler, workers, threads_per_worker, processes, log)
+    client, local = _connect(study, scheduler, tls, dashboard, workers, threads_per_worker,
+                             processes, log)
     try:
         threads = sum(client.nthreads().values())
         fixed = batch_size or study.execution.get("batch_size")
@@ -309,121 +310,18 @@ def _compute(study, store, points, todo, *, scheduler, workers, threads_per_work
         return threads
     finally:
         client.close()
-        if cluster is not None:
-            cluster.close()
+        if local is not None:
+            local.close()
 
 
-def _connect(study, scheduler, workers, threads_per_worker, processes, log):
-    from distributed import Client
-
+def _connect(study, scheduler, tls, dashboard, workers, threads_per_worker, processes, log):
+    """``(client, local cluster or None)``: the scheduler at ``scheduler``, else a new local
+    cluster sized by the arguments, else ``[execution]``, else one worker per core."""
     if scheduler:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except (OSError, TimeoutError, ValueError) as exc:  # ValueError: a malformed address
-            raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {exc}", study.path,
-                              None, None, "start one with `dask scheduler` (and `dask worker "
-                              "ADDRESS`), or leave out --scheduler for a local cluster.") from None
-        try:
-            client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
-        except TimeoutError:
-            client.close()
-            raise ConfigError(f"no Dask worker joined the scheduler at {scheduler} within "
-                              f"{WORKER_TIMEOUT:.0f} s.", study.path, None, None,
-                              f"start workers with `dask worker {scheduler}`.") from None
-        log(f"connected to {scheduler}")
-        return client, None
-    n = workers or study.execution.get("workers") or _cores()
+        return cluster.connect(scheduler, tls, study.path, log), None
+    n = workers or study.execution.get("workers") or cluster.cores()
     threads = threads_per_worker or study.execution.get("threads_per_worker") or 1
-    return local_cluster(n, threads, processes, log)
-
-
-def local_cluster(workers: int | None = None, threads_per_worker: int = 1, processes: bool = True,
-                  log=None):
-    """Start a :class:`distributed.LocalCluster` as studies run on; return ``(client, cluster)``.
-
-    Parameters
-    ----------
-    workers : int, optional
-        Local workers (default: one per core this process may run on).
-    threads_per_worker : int
-        Threads per worker.
-    processes : bool
-        Workers as processes (default) or threads of this process.
-    log : callable, optional
-        Receives a one-line description of the cluster.
-
-    Close both when done (``client.close(); cluster.close()``). Another client can join the same
-    cluster at ``cluster.scheduler_address`` (e.g. ``run_study(..., scheduler=address)``).
-    """
-    from distributed import Client, LocalCluster
-
-    n = int(workers or _cores())
-    # any free port for the scheduler's HTTP server (8787 may be taken by another cluster)
-    with _workers_ignore_interrupts():
-        cluster = LocalCluster(n_workers=n, threads_per_worker=int(threads_per_worker),
-                               processes=processes, dashboard_address=":0",
-                               **({"host": "127.0.0.1"} if processes else {}))
-    client = Client(cluster)
-    if processes:
-        client.register_plugin(_ignore_interrupts_plugin())  # also for restarted workers
-    if log:
-        log(f"local cluster: {n} workers as {'processes' if processes else 'threads'}"
-            + (f", dashboard {client.dashboard_link}" if _has_dashboard() else ""))
-    return client, cluster
-
-
-@contextlib.contextmanager
-def _workers_ignore_interrupts():
-    """Ctrl-C in a terminal signals the whole process group: the client stops the study (and
-    the cluster), the local worker processes must not also die with KeyboardInterrupt
-    tracebacks. SIGINT ignored while they are spawned is inherited, and Python leaves an
-    ignored SIGINT ignored."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def _ignore_interrupts_plugin():
-    """A Dask worker plugin: the worker process ignores SIGINT (as in
-    :func:`_workers_ignore_interrupts`, for the workers a nanny restarts after one died)."""
-    from distributed import WorkerPlugin
-
-    class IgnoreInterrupts(WorkerPlugin):
-        name = "telecosim-ignore-interrupts"
-
-        def setup(self, worker):
-            import signal
-            import threading
-
-            if threading.current_thread() is threading.main_thread():
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    return IgnoreInterrupts()
-
-
-def _cores() -> int:
-    """Cores this process may run on (its CPU affinity where the OS tells, else all)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
-
-
-def _has_dashboard() -> bool:
-    """Whether the dashboard's dependency bokeh is installed (else the link shows nothing)."""
-    try:
-        import bokeh  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return cluster.local_cluster(n, threads, processes, log, dashboard)
 
 
 def _infrastructure_error(point_id, point, seed, future) -> dict:
