@@ -256,29 +256,66 @@ def test_simulate_raises_an_interrupt_with_the_rows(fmus, monkeypatch):
     assert info.value.result.summary["status"] == "interrupted" and len(info.value.result.times) == 11
 
 
+def _read_until(fd: int, pattern, text: str = "", timeout: float = 120.0):
+    """Read a pty until ``pattern`` matches what was read (or the other side closes, or
+    ``timeout`` passes without output); return (match or None, everything read)."""
+    import os
+    import re
+    import select
+
+    while not (found := re.search(pattern, text)):
+        ready, _, _ = select.select([fd], [], [], timeout)
+        try:
+            chunk = os.read(fd, 4096) if ready else b""
+        except OSError:   # EIO: the child closed its end
+            chunk = b""
+        if not chunk:
+            return None, text
+        text += chunk.decode(errors="replace")
+    return found, text
+
+
 def test_ctrl_c_during_run_writes_the_rows_and_exits_130(fmus, tmp_path):
     """A real SIGINT to `telecosim run` (Python master, a long run): exit status 130, a message,
-    the rows computed so far written and summary.json saying it was interrupted."""
+    the rows computed so far written and summary.json saying it was interrupted. Its stderr is
+    a terminal, so the run shows its progress bar: the signal is sent once the bar counts
+    steps (the loop runs), not after a sleep that a loaded machine may outlast in set-up."""
+    import fcntl
     import os
+    import pty
     import signal
+    import struct
     import subprocess
     import sys
-    import time
+    import termios
 
     out = tmp_path / "out"
+    terminal, stderr = pty.openpty()
+    # a terminal of 24 x 120 characters (a new pty has 0 x 0: tqdm would draw nothing)
+    fcntl.ioctl(stderr, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
     process = subprocess.Popen([sys.executable, "-m", "orchestrator", "run",
                                 str(CONFIGS_DIR / "msd.toml"), "--out", str(out), "--engine",
                                 "python", "--no-plots", "--set", "simulation.stop=500.0"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env={**os.environ, "PYTHONWARNINGS": "ignore"})
-    time.sleep(6.0)
-    process.send_signal(signal.SIGINT)
-    stdout, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130, stdout + stderr
-    assert "Traceback" not in stderr and "interrupted: " in stderr
+                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=stderr,
+                               text=True, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    os.close(stderr)
+    try:
+        found, text = _read_until(terminal, r"\| *([1-9]\d*)/500000 ")  # steps done > 0
+        assert found, text
+        process.send_signal(signal.SIGINT)
+        _, text = _read_until(terminal, r"(?!)", text)   # to the end of its output
+        stdout = process.communicate(timeout=120)[0]
+    finally:
+        os.close(terminal)
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 130, stdout + text
+    assert "Traceback" not in text and "interrupted: " in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["failure"]["kind"] == "interrupt"
-    assert len(read(out)) == summary["steps"] + 1 > 1
+    # every row computed is written: at least as many as the bar had counted (it counts rows)
+    assert len(read(out)) == summary["steps"] + 1 >= int(found.group(1))
 
 
 # ---------------------------------------------------------------- the system FMU

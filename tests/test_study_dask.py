@@ -25,8 +25,12 @@ N = 4                             # 4 x 4 = 16 points
 
 
 def slow(config, point, seed, options):
-    """A deterministic task that takes a while, so that a study can be interrupted."""
+    """A deterministic task that takes a while, so that a study can be interrupted; with a
+    ``gate`` (a file name), only the points of the first ``k`` run before that file exists."""
     time.sleep(options.get("sleep", 0.0))
+    gate = options.get("gate")
+    while gate and point["k"] != 2.0 and not Path(gate).exists():
+        time.sleep(0.05)
     env = config["components"]["environment"]
     return {"y": env["k"] * 1e3 + env["b"] + (seed % 997) * 1e-6}
 
@@ -40,7 +44,7 @@ def expected(n=N, seed=5):
             for i, (k, b) in enumerate((k, b) for k in ks for b in bs)}
 
 
-def write_study(directory, sleep):
+def write_study(directory, sleep, gate=None):
     directory = Path(directory)
     (directory / "base.toml").write_text('[simulation]\nstop = 1.0\nstep = 0.1\n'
                                          '[components.environment]\nfmu = "MassSpringDamper"\n'
@@ -63,6 +67,7 @@ linspace = [100.0, 2000.0, {N}]
 kind = "python"
 function = "{MODULE}:slow"
 sleep = {sleep}
+{f'gate = "{gate}"' if gate else ""}
 [execution]
 batch_size = 1
 """)
@@ -178,15 +183,18 @@ def test_killed_worker_loses_nothing(tmp_path, cluster):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["ctrl-c", "kill-9"])
 def test_interrupted_client_resumes(tmp_path, env, sig):
     """Interrupt `telecosim study` (Ctrl-C, or kill -9 of the client and its local cluster)
-    part-way; --resume computes only the rest; every point ends stored once, same values."""
-    path = write_study(tmp_path, sleep=0.3)
+    part-way; --resume computes only the rest; every point ends stored once, same values.
+    The points past the first N wait for a gate file: the signal comes when those N are stored
+    (a condition, not a sleep) and finds the others unfinished, however loaded the machine."""
+    gate = tmp_path / "gate"
+    path = write_study(tmp_path, sleep=0.0, gate=gate)
     out = tmp_path / "out"
     command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
                str(path), "--out", str(out), "--workers", "1", "--no-progress"]
     proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        wait_for(lambda: stored(out / "results.sqlite") >= 3 or proc.poll() is not None,
+        wait_for(lambda: stored(out / "results.sqlite") >= N or proc.poll() is not None,
                  "the first points")
         assert proc.poll() is None, proc.communicate()[0]
         os.killpg(proc.pid, sig)                         # the whole group, as a terminal does
@@ -196,15 +204,46 @@ def test_interrupted_client_resumes(tmp_path, env, sig):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     before = stored(out / "results.sqlite")
-    assert 3 <= before < N * N
+    assert before == N                                   # the gate held the others
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and "--resume" in output
         # the local workers got the signal too: they ignore it, the client stops the cluster
         assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
+    gate.touch()
     run = run_study(load_study(path), out, resume=True, workers=1, processes=False,
                     progress=False)
     assert run.computed == N * N - before
     check_complete(out)
+
+
+def test_ctrl_c_while_the_local_cluster_starts_stops_the_study(tmp_path, env):
+    """Ctrl-C while the local workers are spawned used to be lost (SIGINT was ignored then, so
+    that the workers would inherit the ignore): the study ran to its end, exit 0. It is sent
+    when the command says it starts the cluster; the command stops with 130 once the workers
+    are up, without a traceback (of the client or of a worker), and leaves no empty store."""
+    path = write_study(tmp_path, sleep=0.0)
+    out = tmp_path / "out"
+    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
+               str(path), "--out", str(out), "--workers", "1", "--no-progress"]
+    proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        for line in proc.stdout:                         # the readiness line
+            lines.append(line)
+            if line.startswith("starting a local cluster"):
+                os.killpg(proc.pid, signal.SIGINT)
+                break
+        output = "".join(lines) + proc.communicate(timeout=WAIT)[0]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert any(line.startswith("starting a local cluster") for line in lines), output
+    assert proc.returncode == 130 and "interrupted" in output, output
+    assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
+    assert "points:" not in output                       # no point was computed
+    assert not (out / "results.sqlite").exists()
 
 
 def test_a_second_run_on_the_same_out_is_refused(tmp_path, env):
