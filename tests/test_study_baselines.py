@@ -32,14 +32,21 @@ def test_grid_and_designs(study):
 
 
 def test_generalized_design_is_the_certified_optimum_of_the_base(study):
-    """The B and theta the study carries are what `telecosim demo` computes for the base."""
+    """The B and theta the study carries are what `telecosim demo` computes for the base.
+
+    To 1e-6 relative (1e-9 absolute for an entry near 0): at its minimum the cost is flat to
+    second order, so any floating-point search fixes the argmin to about sqrt(machine epsilon)
+    (1.5e-8) relative only, and its last digits differ between machines (0.1424203597813903
+    carried, 0.14242036417094844 recomputed elsewhere); another design (class, bounds, delay)
+    differs in the second or third digit."""
     from orchestrator.study.kinds import _with_optimum
 
     optimum, _ = _with_optimum(study.base, {"class": "symmetric", "bounds": "signed"})
     carried = study.parameter("design").overrides("generalized")
     for side in ("scattering_l", "scattering_r"):
         for key in ("b11", "b12", "b21", "b22", "theta"):
-            assert carried[f"components.{side}.{key}"] == optimum["components"][side][key]
+            assert carried[f"components.{side}.{key}"] == pytest.approx(
+                optimum["components"][side][key], rel=1e-6, abs=1e-9), (side, key)
 
 
 def test_every_design_is_a_valid_loop(study, fmus):
