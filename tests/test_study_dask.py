@@ -159,15 +159,20 @@ def test_study_through_an_existing_scheduler(tmp_path, cluster):
 
 
 def test_killed_worker_loses_nothing(tmp_path, cluster):
-    """SIGKILL one of two workers part-way: its batch moves to the other, nothing is lost."""
+    """SIGKILL one of two workers part-way: its batch moves to the other, nothing is lost.
+    The points past the first N wait for a gate: the worker dies holding one of them, the gate
+    opens after it died."""
     address, workers = cluster
-    path = write_study(tmp_path, sleep=0.3)
+    gate = tmp_path / "gate"
+    path = write_study(tmp_path, sleep=0.0, gate=gate)
     store = tmp_path / "out" / "results.sqlite"
     import threading
 
     def kill_when_started():
-        wait_for(lambda: stored(store) >= 3, "the first points")
+        wait_for(lambda: stored(store) >= N, "the first points")
         workers[0].send_signal(signal.SIGKILL)
+        workers[0].wait(timeout=WAIT)
+        gate.touch()
 
     killer = threading.Thread(target=kill_when_started, daemon=True)
     killer.start()
@@ -249,8 +254,9 @@ def test_ctrl_c_while_the_local_cluster_starts_stops_the_study(tmp_path, env):
 def test_a_second_run_on_the_same_out_is_refused(tmp_path, env):
     """Two `study --resume` on one --out at once used to compute the same points and die with
     sqlite3.IntegrityError; the second is refused with a message (a lock on the folder), the
-    first completes, and the lock goes with it."""
-    path = write_study(tmp_path, sleep=0.3)
+    first completes, and the lock goes with it (the first waits at a gate until then)."""
+    gate = tmp_path / "gate"
+    path = write_study(tmp_path, sleep=0.0, gate=gate)
     out = tmp_path / "out"
     command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
                str(path), "--out", str(out), "--workers", "1", "--no-progress", "--resume"]
@@ -265,6 +271,7 @@ def test_a_second_run_on_the_same_out_is_refused(tmp_path, env):
         assert second.exit_code == 2 and "Traceback" not in second.output
         assert "another `telecosim study`" in second.output and f"pid {proc.pid}" in second.output
         assert "Fix: wait for it to finish" in second.output
+        gate.touch()
         assert proc.wait(timeout=WAIT) == 0
     finally:
         if proc.poll() is None:
