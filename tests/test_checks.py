@@ -391,7 +391,8 @@ def test_the_command_writes_junit_in_the_common_schema_and_exits_by_the_outcome(
     msd = suites["msd.toml"]
     assert [msd.get(k) for k in ("tests", "failures", "errors", "skipped")] == ["2", "1", "1", "0"]
     failure = msd.find("testcase[@name='cost']/failure")
-    assert failure.get("message") == "J = 3.65391e+07: outside the limit J <= 1"
+    message = re.fullmatch(r"J = (\S+): outside the limit J <= 1", failure.get("message"))
+    assert message and float(message.group(1)) == pytest.approx(3.65391e7, rel=1e-5)  # 6 digits
     assert failure.get("type") == "cost" and msd.find("testcase[@name='cost']").get("classname") == "msd"
     assert "--update-golden" in msd.find("testcase[@name='golden']/error").text
     assert suites["broken.toml"].find("testcase[@name='config']/error").get("type") == "ConfigError"

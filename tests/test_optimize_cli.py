@@ -26,7 +26,7 @@ def test_analyze_section5(tmp_path):
     data = json.loads((tmp_path / "analysis.json").read_text())
     assert {"delta_e", "eps_e", "P_B", "theta_deg", "M", "J", "poles_in_band", "stable"} <= set(data)
     assert data["delta_e"] == pytest.approx(20.0, rel=0, abs=1e-12)   # Re Z_e = b exactly, sweep rounding
-    assert round(data["theta_deg"], 2) == -80.36 and data["theta_satisfies_eq4"]
+    assert data["theta_deg"] == pytest.approx(-80.36, abs=0.005) and data["theta_satisfies_eq4"]
     assert data["poles_in_band"] == [0.0]                       # the spring's pole at w = 0
     assert data["stability"]["verdict"] == "marginal"            # eps_e + delta_l = 0 + 0
     assert (tmp_path / "analysis_bode.png").stat().st_size > 0

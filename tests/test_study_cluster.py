@@ -205,6 +205,25 @@ def test_a_study_runs_on_a_tls_scheduler(tmp_path, env, pki, tls_scheduler):  # 
     assert workers and all(w.startswith("tls://127.0.0.1:") for w in workers)
 
 
+def test_check_runs_its_axes_on_a_tls_scheduler(tmp_path, pki, tls_scheduler):
+    """`telecosim check --scheduler tls://... --tls-*`: the points of an `over` axis are
+    computed by the TLS worker (the store says which worker computed each)."""
+    from test_checks import BOTH_DELAYS, config
+
+    path = config(tmp_path, "variants/section5_direct.toml", f"""
+[checks.any_delay]
+kind = "stable"
+over = {{paths = {BOTH_DELAYS}, values = [0.0005, 0.01]}}
+""")
+    out = tmp_path / "checks"
+    result = CliRunner().invoke(main, ["check", str(path), "--scheduler", tls_scheduler,
+                                       *_tls(pki, "client"), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "1 checks in 1 configs: 1 passed" in result.output
+    frame = load_results(out / "section5_direct" / "any_delay")
+    assert len(frame) == 2 and all(w.startswith("tls://127.0.0.1:") for w in frame.worker)
+
+
 def test_a_tls_scheduler_without_credentials_is_one_line(tmp_path, tls_scheduler):
     """It used to be a TypeError traceback from distributed's TLS code."""
     path = write_study(tmp_path, sleep=0.0)
