@@ -42,6 +42,15 @@ class LazyGroup(click.Group):
         module, attribute = COMMANDS[name].split(":")
         return getattr(importlib.import_module(f"{__name__}.{module}"), attribute)
 
+    def invoke(self, ctx):
+        """A Ctrl-C that the command does not handle itself (one while it loads or sets up)
+        exits 130, as an interrupted command does, not click's "Aborted!" with 1."""
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            ctx.exit(130)
+
 
 @click.group(cls=LazyGroup)
 @click.version_option(package_name="telecosim")

@@ -13,8 +13,7 @@ from ..engines import ENGINES
 
 
 def user_errors(func):
-    """Print a user's mistake (config, parameter, file, failed build) as one line, exit 2; a
-    Ctrl-C the command does not handle itself (e.g. while it sets up) exits 130, no traceback."""
+    """Print a user's mistake (config, parameter, file, failed build) as one line, exit 2."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -32,9 +31,6 @@ def user_errors(func):
             click.echo(f"error: {located(f'{what}.', exc.filename)} Fix: check the path and its "
                        "permissions (or give another --out).", err=True)
             sys.exit(2)
-        except KeyboardInterrupt:
-            click.echo("interrupted", err=True)
-            sys.exit(130)
 
     return wrapper
 
