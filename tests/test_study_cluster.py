@@ -45,6 +45,14 @@ def test_the_local_dashboard_listens_where_asked_only(address, expected):
         local.close()
 
 
+def test_a_dashboard_address_of_another_machine_is_one_line():
+    """192.0.2.1 (TEST-NET-1, RFC 5737) is no address of this machine: Dask's RuntimeError
+    around the bind's OSError becomes an error naming the option."""
+    with pytest.raises(ConfigError, match=r"^--dashboard-address: cannot start a local Dask "
+                                          r"cluster \(dashboard at 192\.0\.2\.1:0\): .*Fix: "):
+        cluster.local_cluster(1, 1, processes=False, dashboard="192.0.2.1:0")
+
+
 @pytest.mark.parametrize("command", ["study", "check"])
 @pytest.mark.parametrize("options, message", [
     (["--dashboard-address", "8787"], "is not HOST:PORT"),

@@ -82,7 +82,8 @@ def security(scheduler: str, tls: Tls | None = None):
                 raise ConfigError(f"a tls:// scheduler needs {TLS_OPTIONS[name]} too.",
                                   TLS_OPTIONS[name], None, None,
                                   "give --tls-ca-file CA.pem and --tls-cert CLIENT.pem (and "
-                                  f"--tls-key KEY.pem unless the certificate holds it) ({TLS_HELP}).")
+                                  "--tls-key KEY.pem unless the certificate holds it) "
+                                  f"({TLS_HELP}).")
         for name, option in TLS_OPTIONS.items():
             path = getattr(tls, name)
             if path:
@@ -201,16 +202,21 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, proce
     check_dashboard(dashboard)
     cluster = None
     try:
-        with _interrupts_held() as interrupted:
+        # (workers as threads: no process to spawn, Ctrl-C goes to this thread as usual)
+        with _interrupts_held() if processes else contextlib.nullcontext([]) as interrupted:
             if log:
                 log(f"starting a local cluster of {n} workers")
             try:
                 cluster = LocalCluster(n_workers=n, threads_per_worker=int(threads_per_worker),
                                        processes=processes, dashboard_address=dashboard,
                                        **({"host": "127.0.0.1"} if processes else {}))
-            except OSError as exc:  # e.g. a dashboard host that is not this machine's
+            except (OSError, RuntimeError) as exc:  # Dask wraps a bind's OSError
+                cause = exc if isinstance(exc, OSError) else exc.__cause__
+                if not isinstance(cause, OSError):
+                    raise
+                # e.g. a dashboard host that is not this machine's
                 raise ConfigError(f"cannot start a local Dask cluster (dashboard at "
-                                  f"{dashboard}): {exc}", "--dashboard-address", None, None,
+                                  f"{dashboard}): {cause}.", "--dashboard-address", None, None,
                                   "give HOST:PORT of an interface of this machine (or leave it "
                                   "out: 127.0.0.1, any free port).") from None
         if interrupted:

@@ -157,7 +157,8 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None,
         if todo:
             start = time.perf_counter()
             result.workers = _compute(study, store, points, todo, scheduler=scheduler,
-                                      tls=tls, dashboard=dashboard, workers=workers, threads_per_worker=threads_per_worker,
+                                      tls=tls, dashboard=dashboard, workers=workers,
+                                      threads_per_worker=threads_per_worker,
                                       processes=processes, batch_size=batch_size,
                                       progress=progress, log=log)
             result.wall_s = time.perf_counter() - start
