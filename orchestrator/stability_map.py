@@ -34,6 +34,7 @@ from .analysis.certificate import CertificateError, certify, sides
 from .analysis.sampled import NotLinear, _scattering_matrix, sampled_loop
 from .case import analysis_case
 from .config import ConfigError, Document
+from .optimize.sampled import NoSampledDesign, sampled_optimum
 from .optimize import design_overrides, design_values
 from .system import System, system_from_document
 
@@ -48,7 +49,8 @@ MASSES = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 MAX_DELAY_STEPS, MAX_POINTS = 1000, 20000
 #: The designs of a map: ``name -> label``.
 DESIGNS = {"config": "the config's M, as it runs", "optimum": "eq. (4) optimum of [optimize] class",
-           "family": "certified family optimum", "wave_optimum": "wave variables, J-optimal b"}
+           "family": "certified family optimum", "wave_optimum": "wave variables, J-optimal b",
+           "sampled": "[optimize] class under the sampled certificate", "free": "free M under the sampled certificate"}
 #: BLAS threads for the eigenvalue problems (a few hundred states: 1 thread is 1.3 to 3 times
 #: faster than 2 on the 2-core machine under load, as for telecosim compare).
 BLAS_THREADS = 1
@@ -206,6 +208,19 @@ def _designs(doc: Document, notes: list) -> list:
         notes.append(f"no certified family: {exc}")
     b = case.wave_optimum().b
     out.append(("wave_optimum", tuple(design_overrides({"mode": "wave", "b": float(b)}))))
+    try:  # the designs of --certify sampled, for the config's own loop
+        cut = sides(system_from_document(doc))
+        _, Pe, prepared = analysis_case(doc)
+        supply = (-float(Pe[0, 0]), -float(Pe[1, 1]))
+        opt = case.optimize
+        for name, cls in (("sampled", opt["class"]), ("free", "free")):
+            try:
+                found = sampled_optimum(cls, cut, prepared, supply, opt["bounds"], opt["b_max"])
+                out.append((name, tuple(design_overrides(found.values))))
+            except NoSampledDesign as exc:
+                notes.append(f"no {name} design: {exc}")
+    except (CertificateError, NotLinear) as exc:
+        notes.append(f"no sampled designs: {exc}")
     return out
 
 
