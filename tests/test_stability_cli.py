@@ -26,7 +26,7 @@ def mapped(tmp_path_factory):
 def test_writes_the_json_the_maps_and_the_table(mapped):
     out, output, data = mapped
     names = [d["name"] for d in data["designs"]]
-    assert names == ["config", "optimum", "family", "wave_optimum"]
+    assert names == ["config", "optimum", "family", "wave_optimum", "sampled", "free"]
     assert all((out / f"stability_{n}.png").stat().st_size > 0 for n in names)
     assert "| optimum | no |" in output  # the paper's eq. (4) optimum is refused on the device
 
