@@ -26,8 +26,8 @@ DEVICE = ['components.hsi.scheme="zoh"']  # the physical device: force held by t
 TABLE1 = np.array([[76.51, -2.8], [-2.8, 4.28]])
 RATES = (250.0, 1000.0, 2500.0, 10000.0)
 # Round trips (steps, T1 = floor(N/2) h, T2 = N h - T1): every N to 10, then to 200 about
-# log-spaced. The full 1..200 at every rate costs ~5 min (the eigenvalue problems); it was run
-# once with `telecosim stability CONFIG --delays 1:200` (docs/analysis.md, section 10) and agrees.
+# log-spaced (the whole loop's eigenvalues cost ~5 min for 1..200 at every rate); every N from 1
+# to 200 at the loop's rate is in tests/test_certificate_delays.py.
 DELAYS = tuple(range(1, 11)) + (14, 20, 50, 100, 200)
 
 
