@@ -98,3 +98,31 @@ def test_every_config_error_has_a_fix_and_names_its_source():
         if isinstance(call.func, ast.Attribute) and len(call.args) < 3 and not call.keywords:
             missing.append(f"{where}: .error(...) without a fix")
     assert not missing, "\n".join(missing)
+
+
+def _study(tmp_path, plot: str) -> Path:
+    """A two-point study of the msd config with one ``[[plot]]`` (``plot``: its keys)."""
+    path = tmp_path / "study.toml"
+    path.write_text(f'[study]\nbase = "{MSD.as_posix()}"\n[[parameter]]\nname = "k"\n'
+                    'path = "components.environment.k"\nvalues = [1000.0, 2000.0]\n'
+                    f'[task]\nkind = "evaluate_cost"\n[[plot]]\n{plot}\n')
+    return path
+
+
+@pytest.mark.parametrize("plot, key", [
+    ('kind = "line"\nx = "k"\ny = "@pd.io.common.os.system(\'touch {marker}\')"', "plot[0].y"),
+    ('kind = "line"\nx = "k"\ny = ["J", "__import__(\'os\').system(\'touch {marker}\')"]', "plot[0].y"),
+    ('x = "k"\ny = "k"\nvalue = "J.__class__.__mro__"', "plot[0].value"),
+    ('kind = "line"\nx = "k"\ny = "J"\nwhere = "@pd.io.common.os.system(\'touch {marker}\') == 0"',
+     "plot[0].where"),
+    ('kind = "line"\nx = "k"\ny = "J"\nwhere = "k == k.__class__"', "plot[0].where"),
+    ('kind = "line"\nx = "k"\ny = "(lambda: 1)()"', "plot[0].y"),
+])
+def test_a_plot_expression_is_data_refused_when_the_study_is_read(tmp_path, plot, key):
+    """``y``/``value`` went to DataFrame.eval and ``where`` to DataFrame.query: ``@pd.io.common.
+    os.system(...)`` ran a shell command. Now anything but columns, numbers, operators and a few
+    functions is a one-line error at the plot's key, before any point is computed."""
+    marker = tmp_path / "ran"
+    study = _study(tmp_path, plot.replace("{marker}", marker.as_posix()))
+    assert_clean(invoke("study", study, "--out", tmp_path / "out", "--workers", "1"), f"[{key}]")
+    assert not marker.exists() and not (tmp_path / "out" / "results.sqlite").exists()

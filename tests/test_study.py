@@ -258,9 +258,8 @@ def test_unknown_task_is_a_config_error(tmp_path):
     ('kind = "line"\nx = "b"\ny = 3', "y must be a string or a list of strings"),
 ])
 def test_plot_mistakes_are_told_before_computing(tmp_path, plot, message):
-    study = load_study(write_study(tmp_path, n=2, extra=f"[[plot]]\n{plot}\n"))
-    with pytest.raises(ConfigError, match=message):
-        run_study(study, tmp_path / "out", processes=False, progress=False)
+    with pytest.raises(ConfigError, match=message):  # when the study is read
+        load_study(write_study(tmp_path, n=2, extra=f"[[plot]]\n{plot}\n"))
     assert not (tmp_path / "out" / "results.sqlite").exists()   # nothing was computed
 
 
@@ -374,3 +373,31 @@ name = "design"
     with pytest.raises(ConfigError) as info:
         load_study(path)
     assert info.value.key == "parameter[2].choices.ghostly" and "[components.ghost] has no fmu" in info.value.message
+
+
+def test_plot_expressions_compute_what_pandas_computes():
+    """The expressions of the shipped studies (and the other allowed forms) give, row by row,
+    what pandas.eval/query give for the same text (trusted here, never in the package): equal
+    masks, values to 1e-12 relative (the same float operations, numpy's functions)."""
+    import pandas as pd
+
+    from orchestrator.study.expressions import evaluate, parse
+
+    rng = np.random.default_rng(3)
+    n = 40
+    frame = pd.DataFrame({"J_diagonal_nonneg": rng.uniform(1, 10, n), "J_symmetric_nonneg": rng.uniform(1, 10, n),
+                          "loss": rng.choice([0.0, 0.1], n), "net_seed": rng.choice([1, 3], n),
+                          "design": rng.choice(["wave", "direct", "tdpa_direct"], n)})
+    values = ["J_diagonal_nonneg - J_symmetric_nonneg", "J_diagonal_nonneg / J_symmetric_nonneg",
+              "log10(J_diagonal_nonneg) ** 2 - sqrt(abs(-J_symmetric_nonneg)) % 3",
+              "arctan2(J_diagonal_nonneg, 2) * -1.5e-3", "2"]
+    conditions = ["design == 'wave' and net_seed == 3",
+                  "loss == 0 and net_seed == 3 and (design == 'direct' or design == 'tdpa_direct')",
+                  "not (J_diagonal_nonneg > 5) or 1 < J_symmetric_nonneg <= 4",
+                  "design in ['wave', 'direct'] and design not in ['direct']"]
+    for text in values:
+        expected = np.broadcast_to(np.asarray(frame.eval(text), float), (n,))
+        np.testing.assert_allclose(evaluate(parse(text), frame, n), expected, rtol=1e-12)
+    for text in conditions:
+        expected = frame.index.isin(frame.query(text).index)
+        assert (evaluate(parse(text), frame, n) == expected).all(), text

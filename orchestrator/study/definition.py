@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, Document, load_document, set_path
+from .plots import check as check_plots
 
 #: Sections of a study config that decide the results (hashed into :attr:`Study.digest`).
 DEFINING_SECTIONS = ("study", "parameter", "sampling", "task")
@@ -312,9 +313,11 @@ def load_study(path, overrides=()) -> Study:
     if not isinstance(output.get("dir", ""), str):
         raise doc.error("must be a path string.", "output.dir", 'write dir = "out/studies/NAME".')
     _check_against_base(doc, base_path, base, parameters)  # last: the file's own keys first
-    return Study(name=name, path=doc.path, base_path=base_path, base=base, seed=seed,
-                 parameters=parameters, combine=combine, task=task, execution=execution,
-                 output=output, plots=plots, document=doc)
+    study = Study(name=name, path=doc.path, base_path=base_path, base=base, seed=seed,
+                  parameters=parameters, combine=combine, task=task, execution=execution,
+                  output=output, plots=plots, document=doc)
+    check_plots(study)  # its expressions are data, refused when the study is read
+    return study
 
 
 def _parameter(doc: Document, item, index: int, rng) -> Parameter:

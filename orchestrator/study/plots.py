@@ -8,7 +8,7 @@
     x = "b"                           # parameter names
     y = "k"
     value = "J_diagonal_nonneg - J_symmetric_nonneg"   # expression over store columns
-    where = "design == 'wave'"        # optional row filter (pandas query), e.g. to fix other axes
+    where = "design == 'wave'"        # optional row filter (a condition), e.g. to fix other axes
     title = "..."
     label = "D"                       # colour-bar label
     unit = "(N s/m)^2 rad/s"
@@ -23,8 +23,10 @@
     group = "design"                  # optional: one line per value of this column (and y)
     label = "J*"; unit = "..."; logy = true
 
-Expressions are evaluated by :meth:`pandas.DataFrame.eval` on the successful rows; a point
-that failed or is missing leaves a grey cell (heat map) or a gap (line).
+Expressions are data (:mod:`orchestrator.study.expressions`: column names, numbers, arithmetic,
+comparisons, and/or/not and a few functions; nothing that reaches Python), checked when the
+study is read and evaluated on the successful rows; a point that failed or is missing leaves a
+grey cell (heat map) or a gap (line).
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .expressions import ExpressionError, evaluate, parse
 
 
 @dataclass
@@ -104,6 +108,11 @@ def check(study) -> None:
         if "logy" in spec and not isinstance(spec["logy"], bool):
             raise doc.error(f"plot {index + 1}: logy must be true or false, got {spec['logy']!r}.",
                             f"{at}.logy", "write logy = true.")
+        expressions = ([("where", spec.get("where"))] if spec.get("where") else []) + (
+            [("value", spec["value"])] if kind == "heatmap" else
+            [("y", text) for text in (spec["y"] if isinstance(spec["y"], list) else [spec["y"]])])
+        for key, text in expressions:
+            _parsed(study, spec, key, text)
         _parameter(study, spec, "x")
         if kind == "heatmap":
             _parameter(study, spec, "y")
@@ -139,7 +148,7 @@ def heatmap_data(study, frame, spec) -> HeatMap:
     """The full grid of one heat-map spec (every value of the x and y parameters)."""
     xp, yp = _parameter(study, spec, "x"), _parameter(study, spec, "y")
     rows = _rows(study, frame, spec)
-    values = _evaluate(study, rows, spec["value"])
+    values = _evaluate(study, rows, spec, "value", spec["value"])
     z = np.full((len(yp.values), len(xp.values)), np.nan)
     xi = {v: j for j, v in enumerate(xp.values)}
     yi = {v: i for i, v in enumerate(yp.values)}
@@ -201,7 +210,7 @@ def _draw_line(study, frame, spec, path):
     for group, part in groups:
         part = part.sort_values(xp.name)
         for expression, label in zip(expressions, labels):
-            values = _evaluate(study, part, expression)
+            values = _evaluate(study, part, spec, "y", expression)
             name = label if group is None else f"{label}, {spec['group']} = {group}"
             ax.plot(np.asarray(part[xp.name], float) * xp.display_scale, values.to_numpy(),
                     marker=".", label=name)
@@ -235,33 +244,54 @@ def _key(study, spec, key: str) -> str:
     return "plot" if index is None else f"plot[{index}].{key}"
 
 
+def _parsed(study, spec, key, text):
+    """The tree of one of a plot's expressions; a form that is not allowed is a ConfigError."""
+    try:
+        return parse(text)
+    except ExpressionError as exc:
+        raise study.document.error(f"plot {spec.get('file', '')!r}: {key} = {text!r}: {exc}.",
+                                   _key(study, spec, key), "write an expression of the store's "
+                                   "columns, numbers, + - * / **, comparisons, and/or/not and "
+                                   "functions such as log10(...), e.g. \"J_a - J_b\" or "
+                                   "where = \"design == 'wave'\" (docs/studies.md).") from None
+
+
+def _computed(study, rows, spec, key, text) -> np.ndarray:
+    """An expression of a plot per row of ``rows``."""
+    try:
+        return evaluate(_parsed(study, spec, key, text), rows, len(rows))
+    except ExpressionError as exc:
+        columns = ", ".join(str(c) for c in rows.columns)
+        raise study.document.error(f"plot {spec.get('file', '')!r}: cannot evaluate {key} = "
+                                   f"{text!r}: {exc} (store columns: {columns}).",
+                                   _key(study, spec, key), "use the store's columns.") from None
+
+
 def _rows(study, frame, spec):
     rows = frame[frame["status"] == "ok"] if "status" in frame else frame
-    if spec.get("where"):
-        try:
-            rows = rows.query(spec["where"])
-        except Exception as exc:
-            raise study.document.error(f"plot {spec.get('file', '')!r}: cannot apply where = "
-                                       f"{spec['where']!r}: {exc}.", _key(study, spec, "where"),
-                                       "write a pandas query over the store's columns, e.g. "
-                                       "where = \"design == 'wave'\".") from None
+    if spec.get("where") and not rows.empty:
+        mask = _computed(study, rows, spec, "where", spec["where"])
+        if mask.dtype != bool:
+            raise study.document.error(f"plot {spec.get('file', '')!r}: where = {spec['where']!r} "
+                                       "is not a condition.", _key(study, spec, "where"),
+                                       "write a comparison, e.g. where = \"design == 'wave'\".")
+        rows = rows[mask]
     return rows
 
 
-def _evaluate(study, rows, expression):
-    """``expression`` per row (a float Series with the rows' index)."""
+def _evaluate(study, rows, spec, key, expression):
+    """``expression`` (the plot's ``key``) per row (a float Series with the rows' index)."""
     import pandas as pd
 
     if rows.empty:
         return pd.Series([], dtype=float)
+    values = _computed(study, rows, spec, key, expression)
     try:
-        values = rows.eval(expression)
-    except Exception as exc:
-        columns = ", ".join(c for c in rows.columns)
-        raise study.document.error(f"cannot evaluate plot expression {expression!r}: {exc} "
-                                   f"(store columns: {columns}).", "plot",
-                                   "use the store's columns and the operators of pandas.eval.") from None
-    return pd.Series(np.asarray(values, dtype=float), index=rows.index)
+        return pd.Series(np.asarray(values, dtype=float), index=rows.index)
+    except (TypeError, ValueError):
+        raise study.document.error(f"plot {spec.get('file', '')!r}: {key} = {expression!r} is not "
+                                   "a number per row.", _key(study, spec, key),
+                                   "plot a numeric expression of the store's columns.") from None
 
 
 def _edges(parameter, centres):
