@@ -401,3 +401,60 @@ def test_plot_expressions_compute_what_pandas_computes():
     for text in conditions:
         expected = frame.index.isin(frame.query(text).index)
         assert (evaluate(parse(text), frame, n) == expected).all(), text
+
+
+def test_the_lock_file_does_not_follow_a_symlink(tmp_path):
+    """OUT/results.sqlite.lock was opened with "a+" and truncated: a symlink planted there
+    emptied its target. Now it is refused (O_NOFOLLOW), the target untouched, nothing computed."""
+    study = load_study(write_study(tmp_path, n=2))
+    victim = tmp_path / "precious.txt"
+    victim.write_text("keep me\n")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "results.sqlite.lock").symlink_to(victim)
+    with pytest.raises(ConfigError, match=r"results\.sqlite\.lock is a symbolic link"):
+        run_study(study, tmp_path / "out", processes=False, progress=False, plots=False)
+    assert victim.read_text() == "keep me\n"
+    assert not (tmp_path / "out" / "results.sqlite").exists()
+
+
+@pytest.mark.parametrize("resume", [False, True])
+def test_an_empty_store_left_by_a_kill_is_a_new_store(tmp_path, resume):
+    """A study killed right after it created results.sqlite (before the schema) left 0 bytes:
+    the rerun said "add --resume", --resume "not a telecosim study store". An empty file holds
+    no point: the study starts afresh either way (and creates its store atomically now)."""
+    study = load_study(write_study(tmp_path, n=2))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "results.sqlite").write_bytes(b"")
+    run = run_study(study, tmp_path / "out", processes=False, progress=False, plots=False,
+                    resume=resume)
+    assert run.computed == 4 and run.counts == {"ok": 4}
+
+
+def test_a_store_is_created_whole_or_not_at_all(tmp_path, monkeypatch):
+    """The store appears under its name only with its schema and meta (a link of a finished
+    temporary file): a failure while writing the meta leaves no results.sqlite behind."""
+    import orchestrator.study.store as store_module
+
+    study = load_study(write_study(tmp_path, n=2))
+    monkeypatch.setattr(store_module, "canonical_json", lambda data: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        store_module.Store.create(tmp_path / "results.sqlite", study)
+    assert list(tmp_path.glob("results.sqlite*")) == []
+
+
+def test_a_damaged_store_on_resume_is_a_config_error(tmp_path):
+    """A store whose pages were overwritten in the middle ended --resume in a traceback
+    ("database disk image is malformed"); now one line naming the store and what to do."""
+    import sqlite3
+
+    study = load_study(write_study(tmp_path, n=12))
+    run_study(study, tmp_path / "out", processes=False, progress=False, plots=False)
+    path = tmp_path / "out" / "results.sqlite"
+    with sqlite3.connect(path) as db:
+        root = dict(db.execute("SELECT name, rootpage FROM sqlite_master"))["meta"]
+        size = db.execute("PRAGMA page_size").fetchone()[0]
+    data = bytearray(path.read_bytes())
+    data[size * (root - 1):size * (root - 1) + 12] = b"\xff" * 12  # the meta table's b-tree page
+    path.write_bytes(bytes(data))
+    with pytest.raises(ConfigError, match=r"results\.sqlite is damaged.*Fix: .*another --out"):
+        run_study(study, tmp_path / "out", processes=False, progress=False, plots=False, resume=True)

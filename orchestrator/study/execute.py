@@ -23,7 +23,7 @@ import numpy as np
 from ..config import ConfigError
 from . import kinds
 from .definition import Study, point_seed
-from .store import STORE_NAME, Store
+from .store import STORE_NAME, Store, store_exists
 from .tasks import run_batch
 
 #: Automatic batch size: each batch should take about this long on a worker (seconds): long
@@ -138,7 +138,7 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: 
     path = out / STORE_NAME
     lock = _lock(study, out)
     try:
-        created = not (resume and path.exists())
+        created = not (resume and store_exists(path))
         store = Store.create(path, study) if created else Store.open(path, study)
     except BaseException:
         lock.close()
@@ -187,18 +187,33 @@ LOCK_NAME = STORE_NAME + ".lock"
 
 def _lock(study: Study, out: Path):
     """Take the output directory's lock (an exclusive ``flock`` on ``OUT/results.sqlite.lock``,
-    released when the returned file is closed or the process ends, however it ends).
+    released when the returned file is closed or the process ends, however it ends). The lock
+    file is opened without following a symbolic link (``O_NOFOLLOW``) and must be a regular
+    file: a link planted there is refused, its target untouched.
 
     Raises
     ------
     ConfigError
         When another process holds it (e.g. a second ``study --resume`` on the same ``--out``,
-        which would compute the same points and fail to store them twice).
+        which would compute the same points and fail to store them twice), or the lock's name
+        is a symbolic link or not a regular file.
     """
     import fcntl
+    import stat
 
     out.mkdir(parents=True, exist_ok=True)
-    handle = open(out / LOCK_NAME, "a+")
+    path = out / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        what = "is a symbolic link" if path.is_symlink() else f"cannot be opened ({exc.strerror})"
+        raise ConfigError(f"the study's lock file {path} {what}.", study.path, None, None,
+                          f"remove {path} (telecosim creates it), or use another --out.") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise ConfigError(f"the study's lock file {path} is not a regular file.", study.path, None,
+                          None, f"remove {path} (telecosim creates it), or use another --out.")
+    handle = os.fdopen(fd, "r+")
     try:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:

@@ -19,7 +19,9 @@ decoded by :func:`load_results`. Table ``meta`` holds the study's digest and def
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import sqlite3
 import time
 from pathlib import Path
@@ -48,27 +50,43 @@ class Store:
     # -- opening ---------------------------------------------------------------------------
     @classmethod
     def create(cls, path, study: Study) -> "Store":
-        """Create a new store for ``study`` at ``path`` (which must not exist)."""
+        """Create a new store for ``study`` at ``path`` (which must not exist, or be an empty
+        file: see :func:`store_exists`).
+
+        The schema and meta are written to a temporary file next to ``path``, which is then
+        linked to ``path``: a store appears whole or not at all (a kill before the link leaves
+        only the temporary file, which the next create replaces).
+        """
         path = Path(path)
-        if path.exists():
+        if store_exists(path):
             raise ConfigError(f"a results store already exists at {path}.", study.path, None, None,
                               "add --resume to continue it, or choose another --out directory.")
         path.parent.mkdir(parents=True, exist_ok=True)
-        db = sqlite3.connect(path, isolation_level=None)
-        columns = ", ".join(_quote(c) for c in [p.name for p in study.parameters])
-        db.executescript(f"""
-            BEGIN;
-            CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-            CREATE TABLE points (point_id INTEGER PRIMARY KEY, {columns}, status TEXT NOT NULL,
-                error TEXT, traceback TEXT, seed INTEGER, started REAL, duration_s REAL,
-                worker TEXT);
-            COMMIT;""")
-        meta = {"digest": study.digest, "defining": canonical_json(study.defining),
-                "name": study.name, "n_points": str(len(study.points())),
-                "parameters": json.dumps([p.name for p in study.parameters]),
-                "created": str(time.time()), "json_columns": "[]"}
-        db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
-        return cls(path, db)
+        temporary = path.with_name(f".{path.name}.{os.getpid()}.new")
+        temporary.unlink(missing_ok=True)
+        try:
+            with contextlib.closing(sqlite3.connect(temporary, isolation_level=None)) as db:
+                columns = ", ".join(_quote(c) for c in [p.name for p in study.parameters])
+                meta = {"digest": study.digest, "defining": canonical_json(study.defining),
+                        "name": study.name, "n_points": str(len(study.points())),
+                        "parameters": json.dumps([p.name for p in study.parameters]),
+                        "created": str(time.time()), "json_columns": "[]"}
+                db.executescript(f"""
+                    BEGIN;
+                    CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+                    CREATE TABLE points (point_id INTEGER PRIMARY KEY, {columns},
+                        status TEXT NOT NULL, error TEXT, traceback TEXT, seed INTEGER,
+                        started REAL, duration_s REAL, worker TEXT);""")
+                db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+                db.execute("COMMIT")
+            path.unlink(missing_ok=True)  # an empty file (store_exists), if any
+            os.link(temporary, path)  # (fails if another process created it meanwhile)
+        except FileExistsError:
+            raise ConfigError(f"a results store already exists at {path}.", study.path, None, None,
+                              "add --resume to continue it, or choose another --out directory.") from None
+        finally:
+            temporary.unlink(missing_ok=True)
+        return cls(path, sqlite3.connect(path, isolation_level=None))
 
     @classmethod
     def open(cls, path, study: Study | None = None) -> "Store":
@@ -77,8 +95,10 @@ class Store:
         Raises
         ------
         ConfigError
-            When the file is missing, is not a study store, or ``study``'s digest differs
-            (the message names the sections that changed).
+            When the file is missing, is not a study store, is damaged (SQLite's
+            ``quick_check`` fails: found before any point is computed, not when its results
+            would be stored), or ``study``'s digest differs (the message names the sections
+            that changed).
         """
         path = Path(path)
         where = study.path if study else path
@@ -87,12 +107,23 @@ class Store:
                               "run the study without --resume first.")
         db = sqlite3.connect(path, isolation_level=None)
         try:
-            stored = dict(db.execute("SELECT key, value FROM meta"))
-        except sqlite3.DatabaseError:
+            problems = [row[0] for row in db.execute("PRAGMA quick_check")]
+            if problems == ["ok"]:
+                stored = dict(db.execute("SELECT key, value FROM meta"))
+                store = cls(path, db)
+        except sqlite3.DatabaseError as exc:
             db.close()
-            raise ConfigError(f"{path} is not a telecosim study store.", where, None, None,
-                              "give the results.sqlite of a study (or its output directory).") from None
-        store = cls(path, db)
+            if getattr(exc, "sqlite_errorname", "") != "SQLITE_CORRUPT":  # not SQLite, or not ours
+                raise ConfigError(f"{path} is not a telecosim study store ({exc}).", where, None,
+                                  None, "give the results.sqlite of a study (or its output "
+                                  "directory).") from None
+            problems = [str(exc)]
+        if problems != ["ok"]:
+            db.close()
+            raise ConfigError(f"{path} is damaged (SQLite: {problems[0]}); its points cannot be "
+                              "trusted.", where, None, None,
+                              f"move it away and run the study again, or into another --out "
+                              f"(`sqlite3 {path} .recover` may save the rows that are intact).")
         if study is not None and stored.get("digest") != study.digest:
             old = json.loads(stored.get("defining", "{}"))
             new = study.defining
@@ -189,6 +220,17 @@ class Store:
             return value
         self._json.add(column)
         return canonical_json(value)
+
+
+def store_exists(path) -> bool:
+    """Whether ``path`` holds a store (or anything else that is not to be replaced): an empty
+    regular file does not count. A store is created whole (:meth:`Store.create`); a 0-byte
+    ``results.sqlite`` was left by an older version killed between creating the file and
+    writing its schema, and holds no point."""
+    path = Path(path)
+    if path.is_symlink() or not path.exists():
+        return path.is_symlink()
+    return not (path.is_file() and path.stat().st_size == 0)
 
 
 def load_results(path):
