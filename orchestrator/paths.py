@@ -79,3 +79,35 @@ def resolve_config(path) -> Path:
         if shipped.is_file():
             return shipped
     return path
+
+
+class OutsideFolder(ValueError):
+    """A path that would leave the folder it must stay in (:func:`inside`)."""
+
+
+def inside(folder, name) -> Path:
+    """``folder / name``, where ``name`` (a path a file, an SSP or a study names) must stay
+    inside ``folder``: relative, not empty, no ``..`` that climbs out of it, and no symbolic
+    link (of what exists already) leading out.
+
+    Every path telecosim derives from what a user or a file wrote goes through here: a plot's
+    ``file``, a study's ``name``, an imported SSP's FMUs and annotated paths, a golden reference
+    written by ``check --update-golden``.
+
+    Raises
+    ------
+    OutsideFolder
+        Saying why, e.g. ``'../x.png' leaves the folder``.
+    """
+    text = os.fspath(name)
+    if not text or os.path.normpath(text) == ".":
+        raise OutsideFolder(f"{text!r} names no file in the folder")
+    if os.path.isabs(text):
+        raise OutsideFolder(f"{text!r} is an absolute path, not one inside the folder")
+    if os.path.normpath(text).split(os.sep)[0] == os.pardir:
+        raise OutsideFolder(f"{text!r} leaves the folder (through '..')")
+    folder = Path(folder)
+    path = folder / text
+    if not path.resolve().is_relative_to(folder.resolve()):
+        raise OutsideFolder(f"{text!r} leads out of the folder (through a symbolic link)")
+    return path

@@ -39,6 +39,7 @@ linear transformations, system-level connectors) is reported as a :class:`Config
 from __future__ import annotations
 
 import io
+import math
 import os
 import re
 import tomllib
@@ -50,6 +51,7 @@ import tomlkit
 from lxml import etree
 
 from .config import ConfigError
+from .paths import OutsideFolder, inside
 from .system import ConfigWarning
 
 NS = {
@@ -68,6 +70,9 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSD_NAME = "SystemStructure.ssd"
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 SSP_TYPES = ("Real", "Integer", "Boolean", "String")
+#: The first line of a config :func:`write_config` writes: telecosim replaces such a file again
+#: without ``--force`` (it wrote it), and no other.
+IMPORTED = "# Imported from an SSP package by telecosim import-ssp."
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -391,9 +396,11 @@ def _identifier(name: str, taken) -> str:
     return candidate
 
 
-def _fmu_reference(source: _Source, name: str, element, fmu_dir: Path | None, config_dir: Path):
-    """The config's ``fmu`` value for a component's FMU (extracting it when needed), and the
-    FMU's default step size (None when it declares none)."""
+def _fmu_reference(source: _Source, name: str, element, fmu_dir: Path | None, config_dir: Path,
+                   force: bool):
+    """The config's ``fmu`` value for a component's FMU (extracting it when needed, to its
+    path in the package below ``fmu_dir``; a different file there is replaced only with
+    ``force``), and the FMU's default step size (None when it declares none)."""
     from fmpy import read_model_description
 
     from .spec import component_names, load_spec
@@ -424,8 +431,19 @@ def _fmu_reference(source: _Source, name: str, element, fmu_dir: Path | None, co
     if fmu_dir is None:
         raise _error(source, name, element, f"{src!r} is not a telecosim component: it must be "
                      "extracted next to the config.", "give the config file to write (import-ssp -o).")
-    fmu_dir.mkdir(parents=True, exist_ok=True)
-    path = fmu_dir / PurePosixPath(src).name
+    relative = PurePosixPath(member)  # its folders in the package, not only its name
+    relative = relative.relative_to("resources") if relative.parts[:1] == ("resources",) else relative
+    try:
+        path = inside(fmu_dir, str(relative))
+    except OutsideFolder as exc:
+        raise _error(source, name, element, f"the FMU {src!r} of component "
+                     f"{element.get('name')!r} cannot be extracted: {exc}.",
+                     "give FMU sources inside the package (resources/NAME.fmu).") from None
+    if path.exists() and not force and path.read_bytes() != data:
+        raise _error(source, name, element, f"{path} exists and differs from the package's "
+                     f"{src!r}: importing would replace it.",
+                     "add --force to replace it, or import into another folder (-o).")
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(data)
     return os.path.relpath(path, config_dir), default_step
 
@@ -449,7 +467,7 @@ def _item_names(body: dict) -> dict:
     return body
 
 
-def import_ssp(path, *, step: float | None = None, config_path=None) -> dict:
+def import_ssp(path, *, step: float | None = None, config_path=None, force: bool = False) -> dict:
     """Read an SSD with FMI 2.0 co-simulation components into a system config.
 
     Parameters
@@ -461,7 +479,11 @@ def import_ssp(path, *, step: float | None = None, config_path=None) -> dict:
         ``DefaultExperiment`` step size of the FMUs.
     config_path : str or Path, optional
         Where the config will be written: FMU paths are made relative to its folder, and FMUs
-        that are not telecosim components are extracted to ``<config stem>_fmus/`` beside it.
+        that are not telecosim components are extracted to ``<config stem>_fmus/`` beside it
+        (with their folders in the package below ``resources/``). Paths the telecosim
+        annotation sets (``[output] dir``, golden references) must stay inside that folder.
+    force : bool
+        Replace extracted FMUs that exist with other content (else a ConfigError).
 
     Returns
     -------
@@ -485,12 +507,12 @@ def import_ssp(path, *, step: float | None = None, config_path=None) -> dict:
         raise ConfigError("is not an SSP package (not a zip archive).", path,
                           fix="give an .ssp file, or the SystemStructure.ssd itself.") from None
     try:
-        return _read(source, step, fmu_dir, config_dir)
+        return _read(source, step, fmu_dir, config_dir, force)
     finally:
         source.close()
 
 
-def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
+def _read(source: _Source, step, fmu_dir, config_dir, force) -> dict:
     name = source.ssd_name()
     root = _parse(source, name, "SystemStructureDescription.xsd")
     system = root.find("ssd:System", NS)
@@ -505,7 +527,7 @@ def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
     for element in system.findall("ssd:Elements/ssd:Component", NS):
         instance = _identifier(element.get("name"), names.values())
         names[element.get("name")] = instance
-        fmu, default_step = _fmu_reference(source, name, element, fmu_dir, config_dir)
+        fmu, default_step = _fmu_reference(source, name, element, fmu_dir, config_dir, force)
         body = {"fmu": fmu}
         for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             prefix = binding.get("prefix", "")
@@ -548,14 +570,14 @@ def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
         for note in experiment.findall(f"ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']", NS):
             config = note.find(f"{{{TELECOSIM_NS}}}Config")
             if config is not None:
-                annotated_step = float(config.get("step"))
-                extra = tomllib.loads(config.text or "")
+                annotated_step = _step(source, name, config, "step", "telecosim annotation")
+                extra = _annotated(source, name, config, config_dir)
     if annotated_step is None:  # OMSimulator's annotation of the system
         master = system.find(f"ssd:Annotations/ssc:Annotation[@type='{OMS_ANNOTATION}']/"
                              "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster",
                              {**NS, "oms": OMS_NS})
         if master is not None and master.get("stepSize") is not None:
-            annotated_step = float(master.get("stepSize"))
+            annotated_step = _step(source, name, master, "stepSize", "OMSimulator annotation")
     simulation = {}
     if experiment is not None and experiment.get("startTime") is not None:
         simulation["start"] = float(experiment.get("startTime"))
@@ -574,10 +596,67 @@ def _read(source: _Source, step, fmu_dir, config_dir) -> dict:
     return {"simulation": simulation, "connections": connections, "components": components, **extra}
 
 
+def _step(source: _Source, name: str, element, attribute: str, what: str) -> float:
+    """The communication step an annotation's ``attribute`` holds (a finite number > 0)."""
+    text = element.get(attribute)
+    if text is None:
+        raise _error(source, name, element, f"the {what} has no {attribute} (the communication "
+                     "step).", "export the package again, or give the step: import-ssp --step 0.001.")
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise _error(source, name, element, f"the {what}'s {attribute} {text!r} is not a step "
+                     "(a finite number > 0 of seconds).",
+                     "export the package again, or give the step: import-ssp --step 0.001.")
+    return value
+
+
+def _annotated(source: _Source, name: str, element, config_dir: Path) -> dict:
+    """The config keys telecosim's annotation restores (TOML), none of which may point outside
+    the folder of the imported config (``[output] dir``, golden references) or replace what
+    the SSD itself says (``components``, ``connections``)."""
+    fix = "export the package again with telecosim export-ssp, or remove the annotation."
+    try:
+        extra = tomllib.loads(element.text or "")
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        raise _error(source, name, element, "the telecosim annotation is not TOML: "
+                     f"{str(exc) if not isinstance(exc, RecursionError) else 'nested too deep'}.",
+                     fix) from None
+    for key in ("components", "connections"):
+        if key in extra:
+            raise _error(source, name, element, f"the telecosim annotation sets [{key}], which "
+                         "the SSD itself describes.", fix)
+    paths = [("output.dir", extra.get("output", {}).get("dir") if isinstance(extra.get("output"), dict) else None)]
+    checks = extra.get("checks") if isinstance(extra.get("checks"), dict) else {}
+    paths += [(f"checks.{check}.file", body.get("file")) for check, body in checks.items()
+              if isinstance(body, dict)]
+    for key, path in paths:
+        if isinstance(path, str):
+            try:
+                inside(config_dir, path)
+            except OutsideFolder as exc:
+                raise _error(source, name, element, f"the telecosim annotation's {key}: {exc} "
+                             f"of the imported config ({config_dir}).",
+                             "imported paths stay beside the config: give a relative path "
+                             "inside its folder, or remove the key from the annotation.") from None
+    return extra
+
+
+def written_by_import(path) -> bool:
+    """Whether the file at ``path`` is a config :func:`write_config` wrote (its first line)."""
+    try:
+        with open(path, encoding="utf-8") as stream:
+            return stream.readline().rstrip("\n") == IMPORTED
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
 def write_config(data: dict, path) -> Path:
     """Write a config dict as TOML: connections first (a top-level array), then the tables."""
     doc = tomlkit.document()
-    doc.add(tomlkit.comment("Imported from an SSP package by telecosim import-ssp."))
+    doc.add(tomlkit.comment(IMPORTED[2:]))
     connections = tomlkit.array()
     connections.extend(data.get("connections", []))
     connections.multiline(True)

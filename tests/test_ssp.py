@@ -282,3 +282,98 @@ def test_cli_round_trip_and_errors(fmus, tmp_path):
     assert result.exit_code == 2 and "--step" in result.output
     assert config.read_text() == before          # the good config is not replaced by a bad one
     shutil.rmtree(tmp_path / "s5_fmus", ignore_errors=True)
+
+
+def _annotated(text):
+    """An edit of the SSD that puts ``text`` first in telecosim's annotation (CDATA)."""
+    return lambda t: t.replace("<![CDATA[", f"<![CDATA[{text}\n", 1)
+
+
+def _output_dir(path):
+    """An edit of the SSD that sets the annotation's ``[output] dir`` (section5 has one)."""
+    return lambda t: re.sub(r'\[output\]\s*dir = "[^"]*"', f'[output]\ndir = "{path}"', t)
+
+
+@pytest.mark.parametrize("edit, key", [
+    (_output_dir("/tmp/anywhere"), "output.dir"),
+    (_output_dir("../../elsewhere"), "output.dir"),
+    (_annotated('[checks.g]\nkind = "golden"\nfile = "/etc/telecosim-golden.csv"'), "checks.g.file"),
+    (_annotated('[checks.g]\nkind = "golden"\nfile = "../../golden.csv"'), "checks.g.file"),
+    (_annotated('[components.human]\nfmu = "/elsewhere/Human.fmu"'), "components"),
+])
+def test_an_annotation_cannot_point_outside_the_import(roundtrip, tmp_path, edit, key):
+    """telecosim's SSP annotation restores config keys SSP cannot express: it set [output] dir
+    or a golden reference anywhere (which `run` and `check --update-golden` then wrote), and its
+    [components] replaced the SSD's. Now such paths must stay in the config's folder."""
+    package, _ = roundtrip(SECTION5)
+    _rewrite_ssd(package, edit)
+    with pytest.raises(ConfigError, match=re.escape(key)) as info:
+        import_ssp(package, config_path=tmp_path / "new" / "x.toml")
+    assert "telecosim annotation" in str(info.value) and info.value.fix
+
+
+@pytest.mark.parametrize("edit, words", [
+    (_annotated("this is = = not TOML"), "not TOML"),
+    (lambda t: re.sub(r'(<telecosim:Config[^>]*) step="[^"]*"', r"\1", t), "no step"),
+    (lambda t: re.sub(r'(<telecosim:Config[^>]*) step="[^"]*"', r'\1 step="fast"', t), "'fast'"),
+    (lambda t: re.sub(r'(<telecosim:Config[^>]*) step="[^"]*"', r'\1 step="-1"', t), "'-1'"),
+])
+def test_a_bad_annotation_is_a_clear_error(roundtrip, edit, words):
+    """An annotation that is not TOML, or a step that is missing or not a number, ended in a
+    traceback (TOMLDecodeError, TypeError, ValueError)."""
+    package, _ = roundtrip(SECTION5)
+    _rewrite_ssd(package, edit)
+    with pytest.raises(ConfigError, match=re.escape(words)) as info:
+        import_ssp(package)
+    assert "SystemStructure.ssd" in str(info.value) and info.value.fix
+
+
+@pytest.mark.filterwarnings("ignore::orchestrator.system.ConfigWarning")
+def test_two_fmus_of_one_name_in_different_folders_do_not_collide(fmus, tmp_path):
+    """FMUs were extracted by base name: resources/a/Model.fmu and resources/b/Model.fmu were
+    written to the same file, and both components ran the last one. Each keeps its own path."""
+    foreign = tmp_path / "src" / "Foreign.fmu"
+    foreign.parent.mkdir()
+    _edited_fmu(fmus["SpringDamper"], foreign,
+                lambda xml: re.sub(rb'guid="[^"]+"', b'guid="{00000000-0000-0000-0000-000000000001}"', xml))
+    config = tmp_path / "src" / "one.toml"
+    config.write_text('[simulation]\nstop = 0.01\nstep = 0.001\n\n'
+                      '[components.env]\nfmu = "Foreign.fmu"\nk = 7.0\n')
+    package = export_ssp(config, tmp_path / "one.ssp")
+    with zipfile.ZipFile(package) as archive:
+        items = {name: archive.read(name) for name in archive.namelist()}
+    first = items.pop("resources/Foreign.fmu")
+    items["resources/a/Foreign.fmu"], items["resources/b/Foreign.fmu"] = first, first + b"\0"
+    ssd = items["SystemStructure.ssd"].decode()
+    component = re.search(r"<ssd:Component .*?</ssd:Component>", ssd, flags=re.S).group(0)
+    twin = component.replace('name="env"', 'name="env2"').replace("resources/Foreign.fmu",
+                                                                   "resources/b/Foreign.fmu")
+    ssd = ssd.replace(component, component.replace("resources/Foreign.fmu", "resources/a/Foreign.fmu")
+                      + twin)
+    items["SystemStructure.ssd"] = ssd.encode()
+    with zipfile.ZipFile(package, "w") as archive:
+        for name, data in items.items():
+            archive.writestr(name, data)
+    target = tmp_path / "out" / "one.toml"
+    data = import_ssp(package, config_path=target)
+    paths = [target.parent / data["components"][name]["fmu"] for name in ("env", "env2")]
+    assert paths[0] != paths[1]
+    assert paths[0].read_bytes() == first and paths[1].read_bytes() == first + b"\0"
+
+
+def test_import_ssp_replaces_no_config_it_did_not_write(fmus, tmp_path, monkeypatch):
+    """`import-ssp FILE.ssp` without -o wrote FILE.toml here, replacing a config of that name
+    (comments and all). A config telecosim did not write is replaced only with --force; one it
+    imported before (its first line says so) is replaced again."""
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    assert runner.invoke(main, ["export-ssp", str(SECTION5), "-o", "s5.ssp"]).exit_code == 0
+    mine = "# my own notes\n[simulation]\nstop = 1.0\n"
+    Path("s5.toml").write_text(mine)
+    result = runner.invoke(main, ["import-ssp", "s5.ssp"])
+    assert result.exit_code == 2 and "--force" in result.output and "Traceback" not in result.output
+    assert Path("s5.toml").read_text() == mine
+    assert runner.invoke(main, ["import-ssp", "s5.ssp", "--force"]).exit_code == 0
+    assert Path("s5.toml").read_text() != mine
+    result = runner.invoke(main, ["import-ssp", "s5.ssp"])   # its own import: replaced
+    assert result.exit_code == 0, result.output

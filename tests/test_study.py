@@ -231,6 +231,13 @@ def test_heat_map_file_covers_the_grid(tmp_path):
      '[task]\nkind = "python"\n', r"\[parameter\[0\]\] parameter 'k': needs `path`"),
     ('[study]\nbase = "base.toml"\nbase_set = ["stop"]\n[[parameter]]\nname = "k"\npath = "a.b"\n'
      'values = [1]\n[task]\nkind = "python"\n', r"\[study.base_set\] override 'stop' has no '='"),
+    # its default output directory is out/studies/NAME: a name may not climb out of it
+    ('[study]\nname = "../../N"\nbase = "base.toml"\n[[parameter]]\nname = "k"\n'
+     'path = "components.environment.k"\nvalues = [1]\n[task]\nkind = "python"\n',
+     r"\[study.name\] .*'../../N' leaves the folder"),
+    ('[study]\nname = "/tmp/N"\nbase = "base.toml"\n[[parameter]]\nname = "k"\n'
+     'path = "components.environment.k"\nvalues = [1]\n[task]\nkind = "python"\n',
+     r"\[study.name\] .*is an absolute path"),
 ])
 def test_study_config_errors_name_the_problem(tmp_path, text, message):
     (tmp_path / "base.toml").write_text(BASE)
@@ -256,6 +263,8 @@ def test_unknown_task_is_a_config_error(tmp_path):
     ('x = "b"\ny = "k"\nvalue = "y"\nfile = 5', r"\[plot\[1\]\.file\] .*file must be a relative file name"),
     ('kind = "line"\nx = "b"\ny = ["y", "ratio"]\nlabels = ["y"]', "1 labels for 2 lines"),
     ('kind = "line"\nx = "b"\ny = 3', "y must be a string or a list of strings"),
+    ('x = "b"\ny = "k"\nvalue = "y"\nfile = "../x/y.png"', r"\[plot\[1\]\.file\] .*'../x/y.png' leaves the folder"),
+    ('x = "b"\ny = "k"\nvalue = "y"\nfile = "a/../../y.png"', r"\[plot\[1\]\.file\] .*leaves the folder"),
 ])
 def test_plot_mistakes_are_told_before_computing(tmp_path, plot, message):
     with pytest.raises(ConfigError, match=message):  # when the study is read

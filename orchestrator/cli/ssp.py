@@ -37,14 +37,22 @@ def export_ssp_command(config, target, overrides, inline):
               help="The config to write (default: the package's name with .toml, here).")
 @click.option("--step", type=click.FloatRange(min=0.0, min_open=True),
               help="Communication step in s (default: from the package).")
+@click.option("--force", is_flag=True,
+              help="Replace an existing config (and extracted FMUs) that import-ssp did not write.")
 @user_errors
-def import_ssp_command(package, target, step):
+def import_ssp_command(package, target, step, force):
     """Import an SSD (an .ssp PACKAGE or a .ssd file) with FMI 2.0 co-simulation FMUs as a config."""
-    from ..ssp import import_ssp, write_config
+    from ..config import ConfigError
+    from ..ssp import import_ssp, write_config, written_by_import
+
     from ..system import ConfigWarning, load_system
 
     target = Path(target) if target else Path(Path(package).stem + ".toml")
-    data = import_ssp(package, step=step, config_path=target)
+    if target.exists() and not force and not written_by_import(target):
+        raise ConfigError(f"{target} exists and was not written by import-ssp: importing would "
+                          "replace it.", target, None, None,
+                          "add --force to replace it, or give another file with -o.")
+    data = import_ssp(package, step=step, config_path=target, force=force)
     write_config(data, target)
     with warnings.catch_warnings(record=True) as caught:  # check the result like `telecosim run`
         warnings.simplefilter("always", ConfigWarning)

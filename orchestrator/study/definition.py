@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, Document, load_document, set_path
+from ..paths import OutsideFolder, inside
 from .plots import check as check_plots
 
 #: Sections of a study config that decide the results (hashed into :attr:`Study.digest`).
@@ -62,6 +63,8 @@ EXECUTION_KEYS = ("batch_size", "workers", "threads_per_worker")
 #: The largest ``[execution]`` values (as for ``--workers``, ``--threads-per-worker``, ``--batch-size``).
 MAX_EXECUTION = {"batch_size": 100_000, "workers": 1024, "threads_per_worker": 1024}
 OUTPUT_KEYS = ("dir",)
+#: Where a study's outputs go without --out or [output] dir: DEFAULT_OUT/NAME.
+DEFAULT_OUT = Path("out") / "studies"
 
 
 @dataclass
@@ -250,6 +253,12 @@ def load_study(path, overrides=()) -> Study:
     if not isinstance(name, str) or not name:
         raise doc.error(f"must be a non-empty string, got {name!r}.", "study.name",
                         'write e.g. name = "fig7_fig8".')
+    try:  # it names the default output directory, out/studies/NAME
+        inside(DEFAULT_OUT, name)
+    except OutsideFolder as exc:
+        raise doc.error(f"{exc} of the studies' outputs ({DEFAULT_OUT}/NAME).", "study.name",
+                        'write a plain name, e.g. name = "fig7_fig8" (--out or [output] dir '
+                        "choose another directory).") from None
     base_key = "study.base"
     base_value = doc.get(base_key)
     if not isinstance(base_value, str) or not base_value:

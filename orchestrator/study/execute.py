@@ -22,7 +22,7 @@ import numpy as np
 
 from ..config import ConfigError
 from . import kinds
-from .definition import Study, point_seed
+from .definition import DEFAULT_OUT, Study, point_seed
 from .store import STORE_NAME, Store, store_exists
 from .tasks import run_batch
 
@@ -79,7 +79,7 @@ class StudyRun:
 
 def output_dir(study: Study, out=None) -> Path:
     """The study's output directory: ``out``, else ``[output] dir``, else ``out/studies/NAME``."""
-    return Path(out or study.output.get("dir") or Path("out") / "studies" / study.name)
+    return Path(out or study.output.get("dir") or DEFAULT_OUT / study.name)
 
 
 def run_study(study: Study, out=None, *, scheduler: str | None = None, workers: int | None = None,

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..paths import OutsideFolder, inside
 from .expressions import ExpressionError, evaluate, parse
 
 
@@ -85,6 +86,7 @@ def check(study) -> None:
             raise doc.error(f"plot {index + 1}: file must be a relative file name ending in "
                             f"{', '.join(SUFFIXES)}, got {file!r}.", f"{at}.file",
                             'write file = "my_plot.png" (it is written into the output directory).')
+        _inside(study, spec, study.path.parent, file)  # (drawing checks it in the output directory)
         if spec.get("norm", "linear") not in NORMS:
             raise doc.error(f"plot {index + 1}: norm must be one of {', '.join(NORMS)}, got "
                             f"{spec['norm']!r}.", f"{at}.norm", 'write norm = "diverging".')
@@ -138,7 +140,7 @@ def make_plots(study, frame, out) -> list:
     written = []
     for index, spec in enumerate(study.plots):
         draw = {"heatmap": _draw_heatmap, "line": _draw_line}[spec.get("kind", "heatmap")]
-        path = Path(out) / spec.get("file", f"plot{index + 1}.png")
+        path = _inside(study, spec, Path(out), spec.get("file", f"plot{index + 1}.png"))
         draw(study, frame, spec, path)
         written.append(path)
     return written
@@ -242,6 +244,16 @@ def _key(study, spec, key: str) -> str:
     """``plot[i].key`` of a plot spec (for the line of an error)."""
     index = next((i for i, other in enumerate(study.plots) if other is spec), None)
     return "plot" if index is None else f"plot[{index}].{key}"
+
+
+def _inside(study, spec, folder: Path, file: str) -> Path:
+    """The plot's ``file`` in ``folder``, which it may not leave."""
+    try:
+        return inside(folder, file)
+    except OutsideFolder as exc:
+        raise study.document.error(f"plot {spec.get('file', '')!r}: {exc} (the output directory).",
+                                   _key(study, spec, "file"), 'write file = "my_plot.png" (or '
+                                   '"figures/my_plot.png": a path inside the output directory).') from None
 
 
 def _parsed(study, spec, key, text):
