@@ -5,8 +5,9 @@ The package is layered; a module imports only from its own layer and the ones ab
 this list (``tests/test_layers.py`` checks it, and that no two modules import each other):
 
 1. **foundation**: :mod:`.paths` (where files live), :mod:`.config` (TOML documents, errors
-   that name file, line and key), :mod:`.spec` (component interfaces), :mod:`.fmu` (the one
-   FMU driver), :mod:`.graph` (feedthrough graph, algebraic loops).
+   that name file, line and key), :mod:`.outputs` (what telecosim wrote, so that it replaces
+   nothing else), :mod:`.spec` (component interfaces), :mod:`.fmu` (the one FMU driver),
+   :mod:`.graph` (feedthrough graph, algebraic loops).
 2. **models**: :mod:`.build` (C components into FMUs), :mod:`.analysis` (scattering algebra,
    ``Z_h``, IF-OFP indices, cost ``J``), :mod:`.optimize` (the search for ``B``),
    :mod:`.identify` (impedances from recorded signals).
@@ -24,7 +25,7 @@ __version__ = "0.1.0"
 
 #: The layers of the docstring, top (imported by everything) to bottom.
 LAYERS = (
-    ("paths", "config", "spec", "fmu", "graph"),
+    ("paths", "config", "outputs", "spec", "fmu", "graph"),
     ("build", "analysis", "optimize", "identify"),
     ("system", "plan", "master", "engine", "engines", "results", "simulate", "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare"),

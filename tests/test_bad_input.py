@@ -126,3 +126,22 @@ def test_a_plot_expression_is_data_refused_when_the_study_is_read(tmp_path, plot
     study = _study(tmp_path, plot.replace("{marker}", marker.as_posix()))
     assert_clean(invoke("study", study, "--out", tmp_path / "out", "--workers", "1"), f"[{key}]")
     assert not marker.exists() and not (tmp_path / "out" / "results.sqlite").exists()
+
+
+def test_run_replaces_no_results_it_did_not_write(fmus, tmp_path):
+    """`run --out DIR` overwrote a results.csv/summary.json the user had there in silence.
+    Now it refuses before the run (naming the file and --force); its own files (vouched for by
+    the marker it writes, and unchanged since) it replaces, and --force replaces anything."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text('{"mine": true}\n')
+    line = assert_clean(invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.01"),
+                        "summary.json", "--force")
+    assert "steps of" not in line and (out / "summary.json").read_text() == '{"mine": true}\n'
+    assert not (out / "results.csv").exists()
+    result = invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.01", "--force")
+    assert result.exit_code == 0, result.output
+    assert invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.02").exit_code == 0  # its own
+    (out / "results.csv").write_text("time,x\n0,1\n")   # edited by the user since
+    assert_clean(invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.01"), "results.csv")
+    assert (out / "results.csv").read_text() == "time,x\n0,1\n"

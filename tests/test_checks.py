@@ -461,3 +461,28 @@ def test_the_ci_jobs_of_the_doc_are_the_shipped_files_and_run_the_checks():
         assert "pip install" in commands and "telecosim build" in commands
         assert "telecosim check $CONFIGS" in commands and "--junit reports/telecosim-checks.xml" in commands
     assert "telecosim check configs/" in (root / ".ci" / "run").read_text()
+
+
+@pytest.mark.parametrize("file, words", [
+    ("../outside.csv", "leaves the folder"),
+    ("{tmp}/elsewhere/abs.csv", "is an absolute path"),
+    ("golden/notes.csv", "not a golden reference"),
+])
+def test_update_golden_replaces_only_golden_references_inside_the_config_folder(tmp_path, file, words):
+    """`check --update-golden` wrote any file a golden check named, `../` or absolute, even one
+    that was no reference (a user's notes.csv). Now such a check is a config error, nothing
+    written; --force (force=True) writes it."""
+    (tmp_path / "cfg").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    target = (tmp_path / "cfg" / file.replace("{tmp}", str(tmp_path))).resolve()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if "notes" in file:
+        target.write_text("my,own\n1,2\n")
+    path = config(tmp_path / "cfg", "section5.toml",
+                  GOLDEN.format(name="x").replace('"golden/x"', f'"{file.replace("{tmp}", str(tmp_path))}"'))
+    report = run(tmp_path, path, update_golden=True)
+    assert report.configs[0].error is not None and words in report.configs[0].error
+    assert "--force" in report.configs[0].error
+    assert (target.read_text() == "my,own\n1,2\n") if "notes" in file else not target.exists()
+    assert by_name(run(tmp_path, path, update_golden=True, force=True))["golden"].status == "pass"
+    assert target.read_text().startswith("# telecosim-golden ")

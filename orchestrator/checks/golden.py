@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..paths import OutsideFolder, inside
 from .measurement import EvaluationError, judged, measurement
 
 META_KEY = "telecosim_golden"
@@ -39,6 +40,46 @@ def reference_path(check, doc) -> Path:
     if path.is_absolute():
         return path
     return (doc.path.parent if doc.path else Path.cwd()) / path
+
+
+def is_reference(path: Path) -> bool:
+    """Whether the file at ``path`` is a golden reference telecosim wrote (its provenance line
+    or metadata), or a ``results.parquet`` of ``telecosim run`` (its summary)."""
+    try:
+        if path.suffix == ".csv":
+            with path.open(encoding="utf-8") as stream:
+                return stream.readline().startswith(CSV_PREFIX)
+        import pyarrow.parquet as pq
+
+        metadata = pq.read_schema(path).metadata or {}
+        return META_KEY.encode() in metadata or b"telecosim" in metadata
+    except (OSError, UnicodeDecodeError, ValueError):  # (pyarrow's ArrowInvalid is a ValueError)
+        return False
+
+
+def check_replaceable(check, doc, force: bool) -> None:
+    """Before ``--update-golden`` writes the reference of ``check``: it must lie inside the
+    config's folder, and a file already there must be a golden reference (:func:`is_reference`),
+    unless ``force``.
+
+    Raises
+    ------
+    ConfigError
+        At the check's ``file``, naming why and ``--force``.
+    """
+    if force:
+        return
+    folder = doc.path.parent if doc.path else Path.cwd()
+    key, fix = f"{check.key}.file", ("write the reference beside the config (file = \"golden/NAME.parquet\"), "
+                                     "or add --force to write it there anyway.")
+    try:
+        path = inside(folder, check.options["file"])
+    except OutsideFolder as exc:
+        raise doc.error(f"--update-golden would write {check.options['file']!r} outside the "
+                        f"config's folder: {exc}.", key, fix) from None
+    if path.exists() and not is_reference(path):
+        raise doc.error(f"--update-golden would replace {path}, which is not a golden reference "
+                        "(no telecosim provenance).", key, fix)
 
 
 def build_hash(fmu: Path) -> str | None:

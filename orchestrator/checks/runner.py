@@ -210,7 +210,7 @@ def _subdir(label: str) -> Path:
 # ---------------------------------------------------------------- running
 
 def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden: bool = False,
-               on_config=None, log=None) -> Report:
+               force: bool = False, on_config=None, log=None) -> Report:
     """Run the checks of every config named by ``paths``.
 
     Parameters
@@ -225,7 +225,11 @@ def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden
     overrides : iterable of str
         ``DOTTED.PATH=VALUE`` applied to every config (``--set``).
     update_golden : bool
-        Write the references of the golden checks instead of comparing.
+        Write the references of the golden checks instead of comparing. A reference outside
+        its config's folder, or over a file that is not a golden reference, is a mistake of
+        that config (:func:`~orchestrator.checks.golden.check_replaceable`) unless ``force``.
+    force : bool
+        With ``update_golden``: write such references too.
     on_config : callable, optional
         Called with each :class:`ConfigReport` as soon as it is done.
     log : callable, optional
@@ -242,7 +246,7 @@ def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden
         :class:`ConfigReport`).
     """
     files = discover(paths, log)
-    runner = _Runner(Path(out) if out else DEFAULT_OUT, workers, update_golden, log)
+    runner = _Runner(Path(out) if out else DEFAULT_OUT, workers, update_golden, force, log)
     began = time.perf_counter()
     reports = []
     try:
@@ -274,8 +278,8 @@ def _json(value):
 
 
 class _Runner:
-    def __init__(self, out: Path, workers: int, update_golden: bool, log):
-        self.out, self.workers, self.update_golden = out, int(workers), update_golden
+    def __init__(self, out: Path, workers: int, update_golden: bool, force: bool, log):
+        self.out, self.workers, self.update_golden, self.force = out, int(workers), update_golden, force
         self.log = log or (lambda message: None)
         self._client = self._cluster = None
         self._used = set()
@@ -310,6 +314,12 @@ class _Runner:
 
             system = _validated(doc)
             checks = parse_checks(doc, system)
+            if self.update_golden:
+                from .golden import check_replaceable
+
+                for check in checks:
+                    if check.kind == "golden":
+                        check_replaceable(check, doc, self.force)
             if not checks:
                 report.skipped, report.skipped_kind = "no [checks] in this config", "no checks"
                 return report

@@ -50,9 +50,12 @@ def _echo_config(report) -> None:
 @click.option("--update-golden", is_flag=True,
               help="Write the reference files of the golden checks (with the config and FMU "
                    "hashes) instead of comparing with them.")
+@click.option("--force", is_flag=True,
+              help="With --update-golden: also write references outside a config's folder or "
+                   "over files that are not golden references.")
 @overrides_option()
 @user_errors
-def check(paths, junit, out, workers, update_golden, overrides):
+def check(paths, junit, out, workers, update_golden, force, overrides):
     """Evaluate the [checks] of the configs PATH... (configs, or folders of them searched
     recursively; study files are skipped), print a table and write a JUnit XML report.
 
@@ -63,7 +66,7 @@ def check(paths, junit, out, workers, update_golden, overrides):
 
     out = Path(out or "out/checks")
     report = run_checks(paths, out=out, workers=workers, overrides=overrides,
-                        update_golden=update_golden, on_config=_echo_config,
+                        update_golden=update_golden, force=force, on_config=_echo_config,
                         log=lambda message: click.echo(message, err=True))
     counts = report.counts()
     junit_path = write_junit(report, Path(junit) if junit else out / "junit.xml")

@@ -30,7 +30,7 @@ def _report(result, out: Path) -> None:
     click.echo(f"wrote {', '.join(p.name for p in result.files)} to {out}")
 
 
-def _simulate_and_write(config, overrides, out, engine, plots):
+def _simulate_and_write(config, overrides, out, engine, plots, force=False):
     from ..config import ConfigError
     from ..simulate import load, simulate
     from ..system import ConfigWarning
@@ -45,12 +45,16 @@ def _simulate_and_write(config, overrides, out, engine, plots):
     if problem:
         raise ConfigError(f"cannot write the results: {problem}.", config, None, None,
                           "remove or rename it, or give another --out directory.")
+    from ..outputs import record, refuse_foreign
+    from ..results import FILES
+
+    refuse_foreign(out, FILES, force, config)
     with warnings.catch_warnings():  # (plan-time warnings too: they are in the summary)
         warnings.simplefilter("ignore", ConfigWarning)
         result = simulate(system, engine=engine, raise_errors=False)
     interrupted = result.summary["status"] == "interrupted"
     try:
-        result.write(out, plots=plots)
+        record(out, result.write(out, plots=plots))
     except KeyboardInterrupt:  # a second Ctrl-C while writing: say what is there, no traceback
         click.echo(f"interrupted while writing the results to {out}", err=True)
         sys.exit(130)
@@ -70,13 +74,16 @@ def _simulate_and_write(config, overrides, out, engine, plots):
 @overrides_option()
 @engine_option
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option("--force", is_flag=True,
+              help="Replace results files in OUT that telecosim did not write (or that changed since).")
 @user_errors
-def run(config, out, overrides, engine, no_plots):
+def run(config, out, overrides, engine, no_plots, force):
     """Co-simulate the system CONFIG; write results.csv, results.parquet, summary.json, plots.
 
-    FMUs whose sources changed are rebuilt first.
+    FMUs whose sources changed are rebuilt first. Files of those names in OUT that telecosim
+    did not write are not replaced (without --force).
     """
-    _simulate_and_write(config, overrides, out, engine, not no_plots)
+    _simulate_and_write(config, overrides, out, engine, not no_plots, force)
 
 
 def _designs(doc) -> tuple:
