@@ -5,7 +5,8 @@ values are errors), then read: ``Z_e`` from the ``environment`` instance (an opt
 ``[environment_family]``, eq. 14), seen through the ``teleoperator`` when that is a PD slave,
 the round trip ``T = T1 + T2`` from the ``channel``, ``B``/``theta``/``mode`` from
 ``scattering_l``, the operator side from ``human`` and ``hsi``, the cost grid from ``[grid]``
-and the search settings from ``[optimize]``. Every mistake is a
+and the search settings from ``[optimize]`` (both read by :mod:`orchestrator.system`, which
+validates them for every command). Every mistake is a
 :class:`~orchestrator.config.ConfigError` naming the key and the fix.
 """
 
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis.cost import KINDS, Grid, GridError, check_delay, prepare
+from .analysis.cost import Grid, GridError, check_delay, prepare
 from .analysis.dissipativity import family_indices
 from .analysis.environment import (MODELS, Environment, EnvironmentModelError, make_environment,
                                    through_teleoperator)
@@ -24,17 +25,7 @@ from .analysis.operator import operator_admittance
 from .analysis.scattering import supply_matrix, wave_variables
 from .config import Document
 from .optimize import certified_optimum, family_optimum, wave_optimum
-from .optimize.structure import BOUNDS, CLASSES
-from .system import LIMITS, System, system_from_document
-
-#: ``[optimize]`` settings left out of a config
-OPTIMIZE_DEFAULTS = {"class": "diagonal", "bounds": "nonneg", "b_max": 100.0, "seed": 0,
-                     "swarm": 40, "iterations": 100, "restarts": 3}
-#: Largest ``optimize.b_max``: ``J`` does not depend on the scale of ``B`` (only on the
-#: direction of the first row of ``M``), and from about 1e100 on the scattering algebra
-#: (``B^T P B``, the condition number) over- and underflows.
-B_MAX_MAX = 1e30
-
+from .system import System, grid_settings, optimize_settings, system_from_document
 
 @dataclass(frozen=True)
 class Case:
@@ -103,23 +94,6 @@ def _parameters(doc: Document, system: System, name: str, fmu=None) -> dict:
     return {p.name: component.value(p.name) for p in component.interface.of("parameter")}
 
 
-def _grid(doc: Document) -> Grid:
-    """The ``[grid]`` section (its keys are checked with the system config's) (defaults: linear, -100..100 rad/s, 1000 points)."""
-    kind = doc.choice("grid.kind", KINDS, "linear")
-    w_min = doc.number("grid.w_min", -100.0 if kind == "linear" else 0.1)
-    w_max = doc.number("grid.w_max", 100.0)
-    n = doc.number("grid.n", 1000, integer=True, minimum=2)
-    family = doc.number("environment_family.n", 5, integer=True, minimum=1) \
-        if doc.get("environment_family") is not None else 1
-    doc.within_limit("cost_points", LIMITS["cost_points"], n * family, "grid.n",
-                     "grid.n x environment_family.n (the points the cost J is evaluated at)",
-                     "use fewer grid points or family members")
-    try:
-        return Grid(kind, w_min, w_max, n)
-    except GridError as exc:
-        raise doc.error(f"{exc}.", "grid", "use w_min < w_max (w_min > 0 for kind = \"log\") and n >= 2.") from None
-
-
 def _environment(doc: Document, system: System) -> Environment:
     """``Z_e`` (family) of the ``environment`` instance, seen through the ``teleoperator``
     instance when that is a PD slave (``Sigma_t``, :func:`through_teleoperator`)."""
@@ -150,28 +124,10 @@ def _environment(doc: Document, system: System) -> Environment:
     return through_teleoperator(env, *(float(slave[k]) for k in ("m_s", "b_s", "Kp", "Kd")))
 
 
-def _optimize(doc: Document) -> dict:
-    """The ``[optimize]`` section's values, checked, with defaults."""
-    out = dict(OPTIMIZE_DEFAULTS)
-    out["class"] = doc.choice("optimize.class", CLASSES, out["class"])
-    out["bounds"] = doc.choice("optimize.bounds", BOUNDS, out["bounds"])
-    out["b_max"] = doc.number("optimize.b_max", out["b_max"], positive=True, maximum=B_MAX_MAX,
-                              why=" (J does not depend on the scale of B; the algebra overflows)")
-    for key in ("seed", "swarm", "iterations", "restarts"):
-        out[key] = doc.number(f"optimize.{key}", out[key], integer=True, minimum=0 if key == "seed" else 1)
-    evaluations = out["swarm"] * (out["iterations"] + 1) * out["restarts"]
-    key = "optimize." + max(("swarm", "iterations", "restarts"),  # the one furthest above its default
-                            key=lambda k: out[k] / OPTIMIZE_DEFAULTS[k])
-    doc.within_limit("swarm_evaluations", LIMITS["swarm_evaluations"], evaluations, key,
-                     "optimize.swarm x (iterations + 1) x restarts (cost evaluations of the swarm)",
-                     "use a smaller swarm, fewer iterations or fewer restarts")
-    return out
-
-
 def load_case(doc: Document) -> Case:
     """The whole analysis case of a system config (validated as ``telecosim run`` does)."""
     system = _validated(doc)
-    grid, optimize = _grid(doc), _optimize(doc)  # their limits, before any work
+    grid, optimize = grid_settings(doc), optimize_settings(doc)  # their limits, before any work
     env = _environment(doc, system)
     # a TdpaChannel at a constant delay is the DelayChannel with idle controllers
     channel = _parameters(doc, system, "channel", ("DelayChannel", "TdpaChannel"))

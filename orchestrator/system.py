@@ -14,6 +14,7 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .checks_section import read_checks
 from .config import ConfigError, Document, load_document
 from .paths import fmus_dir
 from .spec import component_names, load_spec, violation
@@ -45,6 +46,15 @@ TABLE_KEYS = {"record": ("signals",), "output": ("dir",), "export": ("inputs", "
               "compare": ("environments", "designs", "bounds", "jitter", "seeds", "delays", "long_run",
                           "near"),
               "limits": tuple(LIMITS)}
+#: The keys of the small tables a check's ``over`` may vary (not ``[output]``: no part of a run).
+VARIABLE_TABLES = {"simulation": SIMULATION_KEYS, **{k: v for k, v in TABLE_KEYS.items() if k != "output"}}
+#: ``[optimize]`` settings left out of a config
+OPTIMIZE_DEFAULTS = {"class": "diagonal", "bounds": "nonneg", "b_max": 100.0, "seed": 0,
+                     "swarm": 40, "iterations": 100, "restarts": 3}
+#: Largest ``optimize.b_max``: ``J`` does not depend on the scale of ``B`` (only on the
+#: direction of the first row of ``M``), and from about 1e100 on the scattering algebra
+#: (``B^T P B``, the condition number) over- and underflows.
+B_MAX_MAX = 1e30
 METHODS = ("gauss-seidel", "jacobi")
 #: Default of ``simulation.divergence_bound``: the largest magnitude a signal may take (see
 #: "Faults" in orchestrator.plan). Far above any force (N), velocity (m/s) or wave variable of
@@ -202,6 +212,7 @@ class System:
     warnings: list = field(default_factory=list)
     divergence_bound: float = DIVERGENCE_BOUND
     export: Export | None = None
+    checks: list = field(default_factory=list)  # of orchestrator.checks_section.Check
 
     @property
     def sources(self) -> dict:
@@ -704,6 +715,46 @@ def load_system(path, overrides=()) -> System:
     return system_from_document(load_document(path, overrides))
 
 
+def grid_settings(doc: Document):
+    """The ``[grid]`` section, checked, as an :class:`orchestrator.analysis.cost.Grid`
+    (defaults: linear, -100..100 rad/s, 1000 points)."""
+    from .analysis.cost import KINDS, Grid, GridError  # (scipy: only for a config that asks)
+
+    kind = doc.choice("grid.kind", KINDS, "linear")
+    w_min = doc.number("grid.w_min", -100.0 if kind == "linear" else 0.1)
+    w_max = doc.number("grid.w_max", 100.0)
+    n = doc.number("grid.n", 1000, integer=True, minimum=2)
+    family = doc.number("environment_family.n", 5, integer=True, minimum=1) \
+        if doc.get("environment_family") is not None else 1
+    doc.within_limit("cost_points", LIMITS["cost_points"], n * family, "grid.n",
+                     "grid.n x environment_family.n (the points the cost J is evaluated at)",
+                     "use fewer grid points or family members")
+    try:
+        return Grid(kind, w_min, w_max, n)
+    except GridError as exc:
+        raise doc.error(f"{exc}.", "grid", "use w_min < w_max (w_min > 0 for kind = \"log\") and n >= 2.") from None
+
+
+def optimize_settings(doc: Document) -> dict:
+    """The ``[optimize]`` section's values, checked, with defaults."""
+    from .optimize.structure import BOUNDS, CLASSES
+
+    out = dict(OPTIMIZE_DEFAULTS)
+    out["class"] = doc.choice("optimize.class", CLASSES, out["class"])
+    out["bounds"] = doc.choice("optimize.bounds", BOUNDS, out["bounds"])
+    out["b_max"] = doc.number("optimize.b_max", out["b_max"], positive=True, maximum=B_MAX_MAX,
+                              why=" (J does not depend on the scale of B; the algebra overflows)")
+    for key in ("seed", "swarm", "iterations", "restarts"):
+        out[key] = doc.number(f"optimize.{key}", out[key], integer=True, minimum=0 if key == "seed" else 1)
+    evaluations = out["swarm"] * (out["iterations"] + 1) * out["restarts"]
+    key = "optimize." + max(("swarm", "iterations", "restarts"),  # the one furthest above its default
+                            key=lambda k: out[k] / OPTIMIZE_DEFAULTS[k])
+    doc.within_limit("swarm_evaluations", LIMITS["swarm_evaluations"], evaluations, key,
+                     "optimize.swarm x (iterations + 1) x restarts (cost evaluations of the swarm)",
+                     "use a smaller swarm, fewer iterations or fewer restarts")
+    return out
+
+
 def _known_keys(doc: Document) -> None:
     if "study" in doc.data and "components" not in doc.data:
         raise doc.error("is a study file, not a system config.", "study",
@@ -712,6 +763,14 @@ def _known_keys(doc: Document) -> None:
     for table, allowed in TABLE_KEYS.items():
         doc.table(table, allowed)
     doc.table("checks")  # a table (of check tables); orchestrator.checks reads the rest
+
+
+def _point_system(doc: Document) -> System:
+    """A check's point (orchestrator.checks_section.point_document) validated; its warnings
+    are the check's business."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return system_from_document(doc)
 
 
 def system_from_document(doc: Document) -> System:
@@ -730,6 +789,13 @@ def system_from_document(doc: Document) -> System:
                     max_iterations, record, Path(out) if out else None, divergence_bound=bound,
                     export=_export(doc, components, connections, record))
     _check_record_size(doc, system)
+    # the tables this run does not use are checked too, with the errors of the commands that
+    # use them (`analyze`, `check`): a config is valid for every command or for none
+    if doc.get("grid") is not None or doc.get("environment_family") is not None:
+        grid_settings(doc)
+    if doc.get("optimize") is not None:
+        optimize_settings(doc)
+    system.checks = read_checks(doc, system, _point_system, VARIABLE_TABLES)
     connected = {c.target for c in connections}
     for comp in components.values():
         for port in comp.interface.of("input"):

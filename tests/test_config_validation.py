@@ -284,3 +284,28 @@ def test_an_os_error_names_its_file_and_a_fix(tmp_path):
     result = CliRunner().invoke(main, ["analyze", str(write(tmp_path, BASE)), "--out", str(out)])
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert f"error: {out / 'analysis.json'}: Is a directory. Fix: " in result.output
+
+
+@pytest.mark.parametrize("command", ["run", "analyze", "export-ssp", "export-fmu", "check"])
+@pytest.mark.parametrize("text, key, fragment", [
+    ("[checks.s]\nKIND = \"stable\"\n", "checks.s", "[checks.s]"),  # has no kind
+    ("[checks.s]\nkin = \"stable\"\n", "checks.s", "[checks.s]"),
+    ("[checks.stable]\n\"limitß\" = 1.0\n", "checks.stable.limitß", "[checks.stable]"),  # (a quoted key: its table's line)
+    ("[checks.b]\nkind = \"bounded\"\nSIGNAL = \"hsi.xdot_m\"\nmax = 1.0\n", "checks.b.SIGNAL", "SIGNAL"),
+    ("[checks.s]\nkind = \"STABLE\"\n", "checks.s.kind", "kind ="),
+    ("[checks.s]\nkind = \"stable\"\nmethod = \"\"\n", "checks.s.method", "method ="),
+    ("[checks.b]\nkind = \"bounded\"\nsignal = \"hsi.nosuch\"\nmax = 1.0\n", "checks.b.signal", "signal ="),
+    ("[optimize]\nclass = \" symmetric\"\n", "optimize.class", "class ="),
+    ("[grid]\nkind = \"LOG\"\n", "grid.kind", "kind ="),
+])
+def test_a_config_is_checked_whole_by_every_command(tmp_path, command, text, key, fragment):
+    """`run` (and export-ssp, export-fmu) took a config whose [checks] had a misspelt or
+    non-ASCII key or a bad value, and `run` and `check` one whose [optimize] or [grid] held a
+    bad choice: every command that loads a config validates every table of it, with one error."""
+    path = write(tmp_path, BASE + "\n" + text)
+    out = ["--out", str(tmp_path / "out")] if command in ("run", "analyze", "check") else \
+        ["-o", str(tmp_path / ("x.ssp" if command == "export-ssp" else "x.fmu"))]
+    result = CliRunner().invoke(main, [command, str(path)] + out)
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert f"{path}:{line_of(BASE + chr(10) + text, fragment)}: [{key}]" in result.output, result.output
+    assert not (tmp_path / "out" / "results.csv").exists() and not list(tmp_path.glob("x.*"))

@@ -13,13 +13,16 @@ Public API::
     write_junit(report, "out/checks/junit.xml")                       # (junit.py)
     report.exit_code, [r.message for r in report.results]
 
-Modules: :mod:`.definition` (the section, read and validated in one place), :mod:`.measurement`
+Modules: :mod:`orchestrator.checks_section` (the section, read and validated with the config
+by every command), :mod:`.definition` (what ``check`` validates on top: every point of every
+axis, the analysis case), :mod:`.measurement`
 (what one evaluation gives), :mod:`.evaluate` (each kind, the point and the study task),
 :mod:`.golden` (reference files and what made them), :mod:`.junit` (the report),
 :mod:`.runner` (configs, points, Dask, results).
 """
 
-from .definition import KINDS, Check, parse_checks
+from ..checks_section import KINDS, Check
+from .definition import parse_checks
 from .junit import write_junit
 from .runner import CheckResult, ConfigReport, Report, discover, run_checks, write_summary
 

@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, Document
-from .definition import Axis, Check, excitation_lines, excitation_source, needed_signals
-from .definition import point_document
+from ..checks_section import (Axis, Check, excitation_lines, excitation_source, needed_signals,
+                              point_document)
 from .measurement import EvaluationError, judged, measurement
 
 #: A radius this close (relative) to its limit is compared with its rounding error bound.

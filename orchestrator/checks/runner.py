@@ -30,7 +30,8 @@ from pathlib import Path
 
 from ..config import ConfigError, Document, load_document
 from ..paths import CONFIGS_DIR, resolve_config
-from .definition import Check, is_study, parse_checks, point_document
+from ..checks_section import Check, point_document
+from .definition import is_study, parse_checks
 from .evaluate import Point, check_to_dict, evaluate
 
 DEFAULT_OUT = Path("out") / "checks"
