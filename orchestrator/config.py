@@ -223,10 +223,53 @@ class Document:
                              key, f"{fix}{lift}.")
 
 
-def parse_value(text: str) -> Any:
-    """Parse an override's value as a TOML value; a bare word is a string."""
+#: The deepest nesting of tables and arrays a config may have (the shipped ones: 4); deeper is
+#: refused, not left to a RecursionError of the parser or of a later copy.
+MAX_DEPTH = 100
+
+
+def depth(value) -> int:
+    """How deeply tables and arrays nest in ``value`` (0 for a number or string); counted
+    without recursion, so any depth can be measured."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        node, level = stack.pop()
+        children = node.values() if isinstance(node, dict) else node if isinstance(node, list) else ()
+        for child in children:
+            stack.append((child, level + 1))
+        deepest = max(deepest, level)
+    return deepest
+
+
+class TooDeep(tomllib.TOMLDecodeError):
+    """A TOML text nested beyond :data:`MAX_DEPTH`."""
+
+
+def load_toml(text: str) -> dict:
+    """``tomllib.loads``; a text nested beyond :data:`MAX_DEPTH` is a :class:`TooDeep` (the
+    parser recurses: 100,000 ``[`` were a RecursionError)."""
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        data = tomllib.loads(text)
+    except RecursionError:
+        data = None
+    if data is None or depth(data) > MAX_DEPTH:
+        raise TooDeep(f"tables or arrays nested more than {MAX_DEPTH} deep")
+    return data
+
+
+def parse_value(text: str, source="--set") -> Any:
+    """Parse an override's value as a TOML value; a bare word is a string.
+
+    Raises
+    ------
+    ConfigError
+        When the value is nested beyond :data:`MAX_DEPTH`.
+    """
+    try:
+        return load_toml(f"v = {text}")["v"]
+    except TooDeep as exc:
+        raise ConfigError(f"the value {text[:20]!r}... is not TOML: {exc}.", source, None, None,
+                          "give a number, a string or a short list.") from None
     except tomllib.TOMLDecodeError:
         return text
 
@@ -273,7 +316,7 @@ def apply_overrides(data: dict, overrides: Iterable[str], source: str = "--set")
             raise ConfigError(f"override {item!r} has no '='.", source, None, None,
                               "write --set DOTTED.PATH=VALUE, e.g. --set components.channel.T1=0.02.")
         key, text = item.split("=", 1)
-        set_path(data, key.strip(), parse_value(text.strip()), source)
+        set_path(data, key.strip(), parse_value(text.strip(), source), source)
         keys.add(key.strip())
     return keys
 
@@ -301,7 +344,7 @@ def load_document(path: str | Path, overrides: Iterable[str] = ()) -> Document:
                           "is not UTF-8.", path, None, raw[:exc.start].count(b"\n") + 1,
                           "save the config as UTF-8 (TOML files are UTF-8).") from None
     try:
-        data = tomllib.loads(text)
+        data = load_toml(text)
     except tomllib.TOMLDecodeError as exc:
         match = re.search(r"line (\d+)", str(exc))
         raise ConfigError(f"not valid TOML: {exc}.", path, None,

@@ -50,7 +50,7 @@ from pathlib import Path, PurePosixPath
 import tomlkit
 from lxml import etree
 
-from .config import ConfigError
+from .config import ConfigError, load_toml
 from .paths import OutsideFolder, inside
 from .system import ConfigWarning
 
@@ -619,11 +619,9 @@ def _annotated(source: _Source, name: str, element, config_dir: Path) -> dict:
     the SSD itself says (``components``, ``connections``)."""
     fix = "export the package again with telecosim export-ssp, or remove the annotation."
     try:
-        extra = tomllib.loads(element.text or "")
-    except (tomllib.TOMLDecodeError, RecursionError) as exc:
-        raise _error(source, name, element, "the telecosim annotation is not TOML: "
-                     f"{str(exc) if not isinstance(exc, RecursionError) else 'nested too deep'}.",
-                     fix) from None
+        extra = load_toml(element.text or "")
+    except tomllib.TOMLDecodeError as exc:
+        raise _error(source, name, element, f"the telecosim annotation is not TOML: {exc}.", fix) from None
     for key in ("components", "connections"):
         if key in extra:
             raise _error(source, name, element, f"the telecosim annotation sets [{key}], which "

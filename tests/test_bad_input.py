@@ -149,3 +149,26 @@ def test_run_replaces_no_results_it_did_not_write(fmus, tmp_path):
     (out / "results.csv").write_text("time,x\n0,1\n")   # edited by the user since
     assert_clean(invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.01"), "results.csv")
     assert (out / "results.csv").read_text() == "time,x\n0,1\n"
+
+
+@pytest.mark.parametrize("text", [
+    "x = " + "[" * 100_000 + "]" * 100_000 + "\n",
+    "x = " + "{a = " * 100_000 + "1" + "}" * 100_000 + "\n",
+    "x = " + "[" * 150 + "]" * 150 + "\n",      # parses, but deeper than a config is
+])
+@pytest.mark.parametrize("command", ["run", "study", "check"])
+def test_a_toml_nested_too_deep_is_a_clean_error(tmp_path, text, command):
+    """A TOML nested 100,000 deep ended in a RecursionError traceback (tomllib, then deepcopy)."""
+    path = tmp_path / "deep.toml"
+    path.write_text(text)
+    result = invoke(command, path, "--out", tmp_path / "out")
+    if command == "check":  # the config's error is reported for it, in the table
+        assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+        assert "CONFIG ERROR" in result.output and "nested" in result.output
+        return
+    assert_clean(result, str(path), "nested")
+
+
+def test_an_override_nested_too_deep_is_a_clean_error(tmp_path):
+    result = invoke("run", MSD, "--out", tmp_path, "--set", "simulation.stop=" + "[" * 100_000)
+    assert_clean(result, "--set", "nested")

@@ -235,3 +235,27 @@ def test_a_second_run_on_the_same_out_is_refused(tmp_path, env):
     again = CliRunner().invoke(main, ["study", str(path), "--out", str(out), "--resume",
                                       "--workers", "1", "--no-progress"])
     assert again.exit_code == 0, again.output
+
+
+def test_ctrl_c_prints_no_worker_warnings(tmp_path, env):
+    """Ctrl-C of a study with points in flight printed the local workers' shutdown noise
+    (`Async instruction for <Task cancelled ...> ended with CancelledError`) after the resume
+    line. The user sees that line, and nothing from the workers' cancelled tasks."""
+    path = write_study(tmp_path, sleep=2.0)   # every point in flight when the signal comes
+    out = tmp_path / "out"
+    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
+               str(path), "--out", str(out), "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        wait_for(lambda: stored(out / "results.sqlite") >= 1 or proc.poll() is not None,
+                 "the first point")
+        assert proc.poll() is None, proc.communicate()[0]
+        os.killpg(proc.pid, signal.SIGINT)
+        output = proc.communicate(timeout=WAIT)[0]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130 and "--resume" in output, output
+    assert "Async instruction" not in output and "CancelledError" not in output, output

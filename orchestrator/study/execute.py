@@ -381,6 +381,7 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, proce
     client = Client(cluster)
     if processes:
         client.register_plugin(_ignore_interrupts_plugin())  # also for restarted workers
+    client.register_plugin(_quiet_cancellations_plugin())
     if log:
         log(f"local cluster: {n} workers as {'processes' if processes else 'threads'}"
             + (f", dashboard {client.dashboard_link}" if _has_dashboard() else ""))
@@ -422,6 +423,32 @@ def _ignore_interrupts_plugin():
                 signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     return IgnoreInterrupts()
+
+
+def _quiet_cancellations_plugin():
+    """A Dask worker plugin: the worker does not log the cancellation of its running tasks
+    (``Async instruction for <Task cancelled ...> ended with CancelledError``, a warning of
+    ``distributed.worker.state_machine``). A Ctrl-C of the study cancels them; the command
+    reports the interrupt itself, with the command that resumes (cli/study.py)."""
+    import logging
+
+    from distributed import WorkerPlugin
+
+    class Cancellations(logging.Filter):
+        def filter(self, record):
+            message = record.getMessage()
+            return not (message.startswith("Async instruction for")
+                        and message.endswith("ended with CancelledError"))
+
+    class QuietCancellations(WorkerPlugin):
+        name = "telecosim-quiet-cancellations"
+
+        def setup(self, worker):
+            logger = logging.getLogger("distributed.worker.state_machine")
+            if not any(type(f).__name__ == "Cancellations" for f in logger.filters):  # (once)
+                logger.addFilter(Cancellations())
+
+    return QuietCancellations()
 
 
 def _cores() -> int:
