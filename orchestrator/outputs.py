@@ -6,7 +6,8 @@ size and modification time in ns, as :func:`record` left them). Before it writes
 :func:`refuse_foreign` lists the files of those names that the marker does not vouch for (not
 recorded, or changed since: another size or time) and refuses to replace them without
 ``--force``: a user's own ``summary.json`` in ``--out``, or one they edited, is never
-overwritten in silence.
+overwritten in silence. An export (an SSP package, a system FMU) is replaced only when it is
+one of telecosim's (:func:`refuse_replacing_archive`).
 """
 
 from __future__ import annotations
@@ -68,3 +69,28 @@ def record(directory, paths) -> None:
     temporary = directory / f"{MARKER}.{os.getpid()}"
     temporary.write_text(json.dumps(recorded, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     os.replace(temporary, directory / MARKER)
+
+
+def refuse_replacing_archive(path, member: str, marker: bytes, force: bool, source) -> None:
+    """Refuse to replace the file ``path`` (an export's target) unless it is an archive
+    telecosim wrote: a zip holding ``member`` whose bytes contain ``marker``; or ``force``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``path`` and ``--force``.
+    """
+    import zipfile
+
+    path = Path(path)
+    if force or not (path.exists() or path.is_symlink()):
+        return
+    try:
+        with zipfile.ZipFile(path) as archive:
+            ours = marker in archive.read(member)
+    except (OSError, KeyError, zipfile.BadZipFile):
+        ours = False
+    if not ours:
+        raise ConfigError(f"{path} exists and telecosim did not write it: the export would replace "
+                          "it.", source, None, None, "add --force to replace it, or give another "
+                          "file with -o.")

@@ -51,6 +51,7 @@ import tomlkit
 from lxml import etree
 
 from .config import ConfigError, load_toml
+from .outputs import refuse_replacing_archive
 from .paths import OutsideFolder, inside
 from .system import ConfigWarning
 
@@ -164,7 +165,7 @@ def _oms_annotation(ssd_system, system) -> None:
                      stepSize=repr(float(system.step)), relativeTolerance=repr(float(system.loop_tolerance)))
 
 
-def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
+def export_ssp(config, target, overrides=(), *, inline: bool = False, force: bool = False) -> Path:
     """Write a system config as an SSP 1.0 package.
 
     Parameters
@@ -172,11 +173,14 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
     config : str or Path
         The system config (TOML); it is validated first (:func:`orchestrator.system.load_system`).
     target : str or Path
-        The ``.ssp`` file to write (replaced when it exists).
+        The ``.ssp`` file to write; one that exists is replaced when telecosim exported it
+        (its SSD carries telecosim's annotation) or with ``force``.
     overrides : iterable of str
         ``DOTTED.PATH=VALUE`` overrides, applied before the export.
     inline : bool
         Put the parameter values inline in the SSD instead of one ``.ssv`` file per instance.
+    force : bool
+        Replace ``target`` whatever it is.
 
     Returns
     -------
@@ -195,6 +199,7 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False) -> Path:
 
     system = load_system(config, overrides)
     target = Path(target)
+    refuse_replacing_archive(target, SSD_NAME, TELECOSIM_NS.encode(), force, system.doc.path)
     resources, by_path, sources = {}, {}, {}  # archive name -> file; file -> archive name;
     for comp in system.components.values():  # instance -> archive name
         path = build_component(comp.builtin).fmu if comp.builtin else comp.path

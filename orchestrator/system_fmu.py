@@ -39,6 +39,7 @@ from urllib.parse import quote
 
 from .build import CFLAGS, COMMON_DIR, FMI_HEADER_FILES, FMI_HEADERS, BuildError, build_component, run_compiler
 from .config import ConfigError
+from .outputs import refuse_replacing_archive
 from .engine import Tables
 from .graph import feedthrough_graph
 from .plan import PERTURBATION, STALL_RATIO, make_plan
@@ -184,7 +185,7 @@ def _fmu_files(path: Path) -> dict:
     return keep
 
 
-def export_fmu(config, target, overrides=()) -> Path:
+def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
     """Write a system config as one FMI 2.0 co-simulation FMU.
 
     Parameters
@@ -193,9 +194,12 @@ def export_fmu(config, target, overrides=()) -> Path:
         The system config (TOML), validated first (:func:`orchestrator.system.load_system`);
         its ``[export]`` table gives the FMU's interface.
     target : str or Path
-        The ``.fmu`` file to write (replaced when it exists).
+        The ``.fmu`` file to write; one that exists is replaced when telecosim exported it
+        (it holds ``resources/system.plan``) or with ``force``.
     overrides : iterable of str
         ``DOTTED.PATH=VALUE`` overrides, applied before the export.
+    force : bool
+        Replace ``target`` whatever it is.
 
     Returns
     -------
@@ -213,6 +217,7 @@ def export_fmu(config, target, overrides=()) -> Path:
 
     system = load_system(config, overrides)
     target = Path(target)
+    refuse_replacing_archive(target, "resources/system.plan", b"", force, system.doc.path)
     stem = Path(str(config)).stem
     model = _identifier(stem)
     system = replace(system, record=[p.targets[0] for p in system.export.outputs])

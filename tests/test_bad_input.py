@@ -172,3 +172,18 @@ def test_a_toml_nested_too_deep_is_a_clean_error(tmp_path, text, command):
 def test_an_override_nested_too_deep_is_a_clean_error(tmp_path):
     result = invoke("run", MSD, "--out", tmp_path, "--set", "simulation.stop=" + "[" * 100_000)
     assert_clean(result, "--set", "nested")
+
+
+@pytest.mark.parametrize("command, suffix", [("export-ssp", ".ssp"), ("export-fmu", ".fmu")])
+def test_an_export_replaces_no_file_it_did_not_write(fmus, tmp_path, monkeypatch, command, suffix):
+    """`export-ssp CONFIG` / `export-fmu CONFIG` without -o wrote CONFIG.ssp / CONFIG.fmu here,
+    replacing a file of that name whatever it was. Now only an export of telecosim (its
+    annotation, its system plan) is replaced without --force."""
+    monkeypatch.chdir(tmp_path)
+    mine = Path("msd" + suffix)
+    mine.write_bytes(b"my own archive")
+    result = invoke(command, MSD)
+    assert_clean(result, str(mine), "--force")
+    assert mine.read_bytes() == b"my own archive"
+    assert invoke(command, MSD, "--force").exit_code == 0
+    assert invoke(command, MSD).exit_code == 0            # its own export: replaced

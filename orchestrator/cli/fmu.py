@@ -15,8 +15,9 @@ from .common import overrides_option, user_errors
 @click.option("-o", "--out", "target", type=click.Path(dir_okay=False),
               help="The .fmu file to write (default: the config's name with .fmu, here).")
 @overrides_option()
+@click.option("--force", is_flag=True, help="Replace the target even if telecosim did not write it.")
 @user_errors
-def export_fmu_command(config, target, overrides):
+def export_fmu_command(config, target, overrides, force):
     """Export a system CONFIG as one FMI 2.0 co-simulation FMU that solves its algebraic loops.
 
     Its inputs, outputs and parameters are the config's [export] table (default: the free
@@ -29,7 +30,7 @@ def export_fmu_command(config, target, overrides):
     target = Path(target) if target else Path(Path(config).stem + ".fmu")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConfigWarning)
-        path = export_fmu(config, target, overrides)
+        path = export_fmu(config, target, overrides, force=force)
     for warning in caught:
         click.echo(f"warning: {warning.message}", err=True)
     click.echo(f"wrote {path}")

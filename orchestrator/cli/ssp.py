@@ -16,8 +16,9 @@ from .common import overrides_option, user_errors
               help="The .ssp file to write (default: the config's name with .ssp, here).")
 @overrides_option()
 @click.option("--inline", is_flag=True, help="Parameter values inline in the SSD instead of .ssv files.")
+@click.option("--force", is_flag=True, help="Replace the target even if telecosim did not write it.")
 @user_errors
-def export_ssp_command(config, target, overrides, inline):
+def export_ssp_command(config, target, overrides, inline, force):
     """Export a system CONFIG as an SSP 1.0 package (SystemStructure.ssd + the FMUs)."""
     from ..ssp import export_ssp
     from ..system import ConfigWarning
@@ -25,7 +26,7 @@ def export_ssp_command(config, target, overrides, inline):
     target = Path(target) if target else Path(Path(config).stem + ".ssp")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConfigWarning)
-        path = export_ssp(config, target, overrides, inline=inline)
+        path = export_ssp(config, target, overrides, inline=inline, force=force)
     for warning in caught:
         click.echo(f"warning: {warning.message}", err=True)
     click.echo(f"wrote {path}")
