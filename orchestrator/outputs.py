@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from pathlib import Path
 
 from .config import ConfigError
@@ -66,9 +67,10 @@ def record(directory, paths) -> None:
     directory = Path(directory)
     recorded = _recorded(directory)
     recorded.update({Path(p).name: _stamp(Path(p)) for p in paths})
-    temporary = directory / f"{MARKER}.{os.getpid()}"
-    temporary.write_text(json.dumps(recorded, indent=1, sort_keys=True) + "\n", encoding="utf-8")
-    os.replace(temporary, directory / MARKER)
+    with tempfile.NamedTemporaryFile("w", dir=directory, prefix=MARKER, delete=False,
+                                     encoding="utf-8") as stream:  # (a new file, never a link)
+        stream.write(json.dumps(recorded, indent=1, sort_keys=True) + "\n")
+    os.replace(stream.name, directory / MARKER)
 
 
 def refuse_replacing_archive(path, member: str, marker: bytes, force: bool, source) -> None:

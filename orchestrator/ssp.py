@@ -285,6 +285,7 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
 
     target.parent.mkdir(parents=True, exist_ok=True)
     partial = target.with_name(target.name + ".part")
+    partial.unlink(missing_ok=True)  # (a link planted there: removed, its target untouched)
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr(SSD_NAME, _xml(root))
         for name, pset in sorted(ssv_files.items()):

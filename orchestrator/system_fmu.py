@@ -269,6 +269,7 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
         description = model_description(spec, c_files)
         target.parent.mkdir(parents=True, exist_ok=True)
         partial = target.with_name(target.name + ".part")
+        partial.unlink(missing_ok=True)  # (a link planted there: removed, its target untouched)
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("modelDescription.xml", description)
             archive.write(binary, f"binaries/linux64/{model}.so")

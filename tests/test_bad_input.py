@@ -187,3 +187,15 @@ def test_an_export_replaces_no_file_it_did_not_write(fmus, tmp_path, monkeypatch
     assert mine.read_bytes() == b"my own archive"
     assert invoke(command, MSD, "--force").exit_code == 0
     assert invoke(command, MSD).exit_code == 0            # its own export: replaced
+
+
+@pytest.mark.parametrize("command, suffix", [("export-ssp", ".ssp"), ("export-fmu", ".fmu")])
+def test_an_export_does_not_write_through_a_planted_link(fmus, tmp_path, command, suffix):
+    """The export writes TARGET.part, then renames it: a symbolic link planted at TARGET.part
+    had the archive written into its target."""
+    victim = tmp_path / "precious.txt"
+    victim.write_text("keep me\n")
+    target = tmp_path / ("x" + suffix)
+    (tmp_path / ("x" + suffix + ".part")).symlink_to(victim)
+    assert invoke(command, MSD, "-o", target).exit_code == 0
+    assert victim.read_text() == "keep me\n" and target.is_file() and not target.is_symlink()
