@@ -76,13 +76,26 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False):
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option("--force", is_flag=True,
               help="Replace results files in OUT that telecosim did not write (or that changed since).")
+@click.option("--explain", is_flag=True,
+              help="Print the plan (instances and their steps, the point's operations, loops, "
+                   "fast groups' substeps) and exit without running.")
 @user_errors
-def run(config, out, overrides, engine, no_plots, force):
+def run(config, out, overrides, engine, no_plots, force, explain):
     """Co-simulate the system CONFIG; write results.csv, results.parquet, summary.json, plots.
 
     FMUs whose sources changed are rebuilt first. Files of those names in OUT that telecosim
     did not write are not replaced (without --force).
     """
+    if explain:
+        from ..plan import explain as explained, make_plan
+        from ..simulate import load
+        from ..system import ConfigWarning
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConfigWarning)
+            system = load(config, overrides)
+            click.echo(explained(make_plan(system), system))
+        return
     _simulate_and_write(config, overrides, out, engine, not no_plots, force)
 
 
