@@ -24,6 +24,13 @@ must hold at every value). A misspelt kind, key, signal, energy or path, a value
 type and an assignment the config refuses are :class:`~orchestrator.config.ConfigError` naming
 the file, line and key, raised before anything runs.
 
+Without a system (``system=None``, as :func:`orchestrator.system.system_from_document` reads
+it) the section is checked as written: names, kinds, keys, and each value's type, choice and
+range. What depends on the system the config (and its overrides) make, a signal's name, the
+channel of a ``passive`` check, the Human that excites a ``transparency`` check, a time inside the
+run, a check's config at its points, is ``check``'s to validate: a ``--set`` that changes the
+loop (``components.human.profile="step"``) does not make the config unusable for ``run``.
+
 This module is of the co-simulation layer and imports no :mod:`orchestrator.system` (which
 imports it): the system and a function validating a point's document are passed in.
 """
@@ -151,20 +158,22 @@ class Check:
 
 # ---------------------------------------------------------------- reading the section
 
-def read_checks(doc: Document, system, validated, tables: dict) -> list:
-    """The checks of a config, in the order of the file, each validated at its first point.
+def read_checks(doc: Document, tables: dict, system=None, validated=None) -> list:
+    """The checks of a config, in the order of the file; with ``system``, each validated at its
+    first point.
 
     Parameters
     ----------
     doc : Document
         The config (with its overrides).
-    system : orchestrator.system.System
-        ``doc`` validated, without its checks.
-    validated : callable
-        ``validated(point_doc) -> System``: a point's document (:func:`point_document`)
-        validated as a system config.
     tables : dict
         Table name -> the keys an ``over`` path may name there (``simulation``, ``grid``, ...).
+    system : orchestrator.system.System, optional
+        ``doc`` validated; None: the section as written only (the module docstring).
+    validated : callable, optional
+        With ``system``: ``validated(point_doc) -> System``, a point's document
+        (:func:`point_document`) validated as a system config.
+    tables : dict
 
     Raises
     ------
@@ -198,7 +207,7 @@ def read_checks(doc: Document, system, validated, tables: dict) -> list:
                             "value, each with its own file and set).")
         first = point_document(doc, assignments, axis.assignments(axis.values[0]) if axis else {})
         try:
-            at = validated(first) if (assignments or axis) else system
+            at = validated(first) if system is not None and (assignments or axis) else system
         except ConfigError as exc:
             raise at_check(doc, key, "set" if not axis else "over", exc) from None
         checks.append(Check(name, kind, OPTIONS[kind](doc, key, body, at), assignments, axis))
@@ -209,6 +218,11 @@ def _check_path(doc: Document, key: str, system, path: str, tables: dict) -> Non
     """An ``over`` path must name what the config can set: a parameter or input (or the fmu)
     of an instance, or a key of ``tables`` (``[simulation]``, the analysis tables)."""
     parts = path.split(".")
+    if parts[0] == "components" and system is None:
+        if len(parts) != 3:
+            raise doc.error(f"{path!r} names no instance variable (components.INSTANCE.NAME).", key,
+                            "use components.INSTANCE.PARAMETER.")
+        return
     if parts[0] == "components":
         comp = system.components.get(parts[1]) if len(parts) == 3 else None
         if comp is None:
@@ -336,6 +350,12 @@ def _has_channel(system) -> bool:
 
 
 def _signal(doc, key, system, value, energies=True) -> str:
+    if system is None:  # (the section as written: a name)
+        if not isinstance(value, str) or not value:
+            raise doc.error(f"{value!r} is not a signal of this system.", key,
+                            "use instance.variable, a Real input or output"
+                            + (", or an energy E:channel, E:<port>." if energies else "."))
+        return value
     known = _signal_names(system, energies)
     if not isinstance(value, str) or value not in known:
         shown = [n for n in known if not n.startswith("E:")][:12]
@@ -362,7 +382,7 @@ def _stable(doc, key, body, system) -> dict:
     else:
         out["min_radius"] = doc.number(f"{key}.min_radius", 1.0, positive=True)
         out["min_growth"] = doc.number(f"{key}.min_growth", 2.0, positive=True)
-    if out["run_for"] < system.step:
+    if system is not None and out["run_for"] < system.step:
         raise doc.error(f"run_for = {out['run_for']} s is shorter than one step.", f"{key}.run_for",
                         "give a long run (default 60 s).")
     return out
@@ -370,6 +390,9 @@ def _stable(doc, key, body, system) -> dict:
 
 def _passive(doc, key, body, system) -> dict:
     energy = body.get("energy", "channel")
+    if system is None:
+        energy = _signal(doc, f"{key}.energy", None, energy)
+        return {"energy": energy, "tol": doc.number(f"{key}.tol", 1e-9, minimum=0.0)}
     ports = [p.name for p in power_ports(system)]
     if energy == "channel":
         if not _has_channel(system):
@@ -417,6 +440,12 @@ def _transparency(doc, key, body, system) -> dict:
             if name in body:
                 raise doc.error(f"{name} is for source = \"cosim\".", f"{key}.{name}",
                                 "remove it (eq. 7 reads no co-simulation).")
+    if system is None:
+        out["t_from"] = doc.number(f"{key}.t_from") if "t_from" in body else None
+        for name in ("velocity", "force"):
+            if name in body:
+                out[name] = _signal(doc, f"{key}.{name}", None, body[name], False)
+        return out
     environment = system.components.get("environment")
     from .analysis.environment import MODELS
 
@@ -483,7 +512,7 @@ def _bounded(doc, key, body, system) -> dict:
         raise doc.error(f"min = {out['min']} is above max = {out['max']}.", f"{key}.min",
                         "make min <= max.")
     out["t_from"] = doc.number(f"{key}.t_from") if "t_from" in body else None  # None: the start
-    if out["t_from"] is not None and not system.start <= out["t_from"] <= system.stop:
+    if out["t_from"] is not None and system is not None and not system.start <= out["t_from"] <= system.stop:
         raise doc.error(f"t_from = {out['t_from']} s is outside the run.", f"{key}.t_from",
                         f"use a time in {system.start}..{system.stop} s.")
     return out
@@ -509,10 +538,10 @@ def _golden(doc, key, body, system) -> dict:
     if not isinstance(tolerance, dict):
         raise doc.error("must be a table of per-signal tolerances.", f"{key}.tolerance",
                         f'write [{key}.tolerance."environment.f_e"] with atol = 1e-6.')
-    compared = signals or [".".join(s) for s in system.record]
+    compared = signals or ([".".join(s) for s in system.record] if system is not None else None)
     for name, limits in tolerance.items():
         where = f"{key}.tolerance.{name}"
-        if name not in compared:
+        if compared is not None and name not in compared:
             raise doc.error(f"{name!r} is not a compared signal.", where,
                             f"use one of {', '.join(compared)}.")
         if not isinstance(limits, dict):

@@ -26,7 +26,8 @@ SIMULATION_KEYS = ("start", "stop", "step", "method", "loop_tolerance", "loop_ma
 #: environment_family are read by orchestrator.case; experiment by orchestrator.experiment,
 #: which checks the keys of each of its ``[[experiment.design]]`` entries; compare by
 #: orchestrator.compare, which checks the keys of each ``[compare.environments.NAME]``; checks, named tables
-#: of assertions, by orchestrator.checks, which validates their content; limits by
+#: of assertions, as written by orchestrator.checks_section here, against the system by
+#: orchestrator.checks; limits by
 #: Document.within_limit): a misspelt key is an error, never ignored. All are checked in one
 #: place, :func:`_known_keys`.
 TOP_LEVEL_KEYS = ("simulation", "components", "connections", "record", "output", "export", "grid",
@@ -218,7 +219,6 @@ class System:
     #: stepped at ``step / n`` between the communication points (docs/orchestrator.md,
     #: "Multi-rate plans"); empty: every instance at ``step``.
     fast_groups: list = field(default_factory=list)
-    checks: list = field(default_factory=list)  # of orchestrator.checks_section.Check
 
     @property
     def sources(self) -> dict:
@@ -834,14 +834,6 @@ def _known_keys(doc: Document) -> None:
     doc.table("checks")  # a table (of check tables); orchestrator.checks reads the rest
 
 
-def _point_system(doc: Document) -> System:
-    """A check's point (orchestrator.checks_section.point_document) validated; its warnings
-    are the check's business."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)
-
-
 def system_from_document(doc: Document) -> System:
     """Validate a loaded :class:`~orchestrator.config.Document` into a :class:`System`."""
     _known_keys(doc)
@@ -865,7 +857,7 @@ def system_from_document(doc: Document) -> System:
         grid_settings(doc)
     if doc.get("optimize") is not None:
         optimize_settings(doc)
-    system.checks = read_checks(doc, system, _point_system, VARIABLE_TABLES)
+    read_checks(doc, VARIABLE_TABLES)  # as written: `check` validates them against the system
     connected = {c.target for c in connections}
     for comp in components.values():
         for port in comp.interface.of("input"):

@@ -43,12 +43,8 @@ def test_an_fmu_given_as_the_config(fmu, tmp_path, command):
 
 
 def test_a_system_without_connections_runs(fmus, tmp_path):
-    """connections = [] used to end in a matplotlib ValueError after the results were written.
-    (Without msd's [checks], which a config's validation reads: its passive check needs the
-    channel that connections = [] takes away.)"""
-    config = tmp_path / "msd.toml"
-    config.write_text(MSD.read_text().split("\n[checks")[0])
-    result = invoke("run", config, "--out", tmp_path, "--set", "connections=[]",
+    """connections = [] used to end in a matplotlib ValueError after the results were written."""
+    result = invoke("run", MSD, "--out", tmp_path, "--set", "connections=[]",
                     "--set", "simulation.stop=0.1")
     assert result.exit_code == 0 and "Traceback" not in result.output, result.output
     assert (tmp_path / "results.csv").is_file() and (tmp_path / "summary.json").is_file()

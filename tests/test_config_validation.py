@@ -294,14 +294,14 @@ def test_an_os_error_names_its_file_and_a_fix(tmp_path):
     ("[checks.b]\nkind = \"bounded\"\nSIGNAL = \"hsi.xdot_m\"\nmax = 1.0\n", "checks.b.SIGNAL", "SIGNAL"),
     ("[checks.s]\nkind = \"STABLE\"\n", "checks.s.kind", "kind ="),
     ("[checks.s]\nkind = \"stable\"\nmethod = \"\"\n", "checks.s.method", "method ="),
-    ("[checks.b]\nkind = \"bounded\"\nsignal = \"hsi.nosuch\"\nmax = 1.0\n", "checks.b.signal", "signal ="),
     ("[optimize]\nclass = \" symmetric\"\n", "optimize.class", "class ="),
     ("[grid]\nkind = \"LOG\"\n", "grid.kind", "kind ="),
 ])
 def test_a_config_is_checked_whole_by_every_command(tmp_path, command, text, key, fragment):
     """`run` (and export-ssp, export-fmu) took a config whose [checks] had a misspelt or
     non-ASCII key or a bad value, and `run` and `check` one whose [optimize] or [grid] held a
-    bad choice: every command that loads a config validates every table of it, with one error."""
+    bad choice: every command that loads a config validates every table of it as written, with
+    the error `check` gives."""
     path = write(tmp_path, BASE + "\n" + text)
     out = ["--out", str(tmp_path / "out")] if command in ("run", "analyze", "check") else \
         ["-o", str(tmp_path / ("x.ssp" if command == "export-ssp" else "x.fmu"))]
@@ -309,3 +309,17 @@ def test_a_config_is_checked_whole_by_every_command(tmp_path, command, text, key
     assert result.exit_code == 2 and "Traceback" not in result.output, result.output
     assert f"{path}:{line_of(BASE + chr(10) + text, fragment)}: [{key}]" in result.output, result.output
     assert not (tmp_path / "out" / "results.csv").exists() and not list(tmp_path.glob("x.*"))
+
+
+def test_a_check_the_overrides_make_inapplicable_does_not_stop_a_run(fmus, tmp_path):
+    """What a check needs of the system (here: the Human's excitation of a transparency check)
+    is `check`'s to validate: `run --set components.human.profile="step"` runs; `check` says why
+    its transparency check cannot be evaluated."""
+    from orchestrator.paths import CONFIGS_DIR
+
+    override = ["--set", 'components.human.profile="step"', "--set", "simulation.stop=0.01"]
+    config = str(CONFIGS_DIR / "eye_surgery.toml")
+    result = CliRunner().invoke(main, ["run", config, "--out", str(tmp_path / "run")] + override)
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(main, ["check", config, "--out", str(tmp_path / "check")] + override)
+    assert result.exit_code == 2 and "[checks.transparency] the frequencies come from the Human" in result.output

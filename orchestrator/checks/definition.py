@@ -1,19 +1,19 @@
-"""The checks of a config as ``telecosim check`` takes them: read with the config, then validated
-at every point.
+"""The checks of a config as ``telecosim check`` takes them: validated against the system.
 
-Reading the ``[checks]`` section is part of validating the config
-(:func:`orchestrator.system.system_from_document` with :mod:`orchestrator.checks_section`: every
-command refuses a mistake there). What only ``check`` needs comes on top here: the config at
-every value of every ``over`` axis, and the analysis case of the checks that read one.
+Every command checks the ``[checks]`` section as written when it loads a config
+(:func:`orchestrator.system.system_from_document` with :mod:`orchestrator.checks_section`).
+``check`` reads it against the system (signals, energies, the Human's excitation, each check's
+config at its first point), and on top here: the config at every value of every ``over`` axis,
+and the analysis case of the checks that read one.
 """
 
 from __future__ import annotations
 
 import warnings
 
-from ..checks_section import at_check, point_document
+from ..checks_section import at_check, point_document, read_checks
 from ..config import ConfigError, Document
-from ..system import System, system_from_document
+from ..system import VARIABLE_TABLES, System, system_from_document
 
 
 def is_study(doc: Document) -> bool:
@@ -29,8 +29,7 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
     doc : Document
         The config (with its overrides).
     system : System
-        ``doc`` validated (:func:`orchestrator.system.system_from_document`), which read its
-        checks (:attr:`System.checks`).
+        ``doc`` validated (:func:`orchestrator.system.system_from_document`).
     validate_points : bool
         Also validate the config at every point of every check's ``over`` axis: a refused
         assignment is reported at the check.
@@ -40,7 +39,8 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
     ConfigError
         For any mistake, located at the check's key.
     """
-    for check in system.checks:
+    checks = read_checks(doc, VARIABLE_TABLES, system, _validated)
+    for check in checks:
         first = point_document(doc, check.assignments,
                                check.axis.assignments(check.axis.values[0]) if check.axis else {})
         if check.kind == "cost" or (check.kind == "transparency" and check.options["source"] == "eq7"):
@@ -51,7 +51,7 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
                     _validated(point_document(doc, check.assignments, check.axis.assignments(value)))
                 except ConfigError as exc:
                     raise at_check(doc, check.key, "over", exc, value) from None
-    return list(system.checks)
+    return checks
 
 
 def _analysis_case(doc: Document, key: str, at: Document) -> None:

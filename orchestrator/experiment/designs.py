@@ -97,10 +97,8 @@ def _without_blocks(data: dict) -> None:
 def bypass(data: dict) -> dict:
     """Config data with the scattering blocks removed and their ports joined (:data:`BYPASS`;
     each block's inputs must come from outside the pair, as through a channel); what named them
-    in ``record.signals`` and ``[export]`` goes with them, and so do the ``[checks]`` (written
-    for the loop with its blocks, which a config's validation reads: they are not this one's)."""
+    in ``record.signals`` and ``[export]`` goes with them."""
     data = copy.deepcopy(data)
-    data.pop("checks", None)
     _without_blocks(data)
     parsed = [CONNECTION_RE.match(text).groups() for text in data.get("connections", [])]
     source = {(b, port): (a, out) for a, out, b, port in parsed}
