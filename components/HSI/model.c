@@ -38,6 +38,13 @@ int model_setup(Component *c) {
     return 0;
 }
 
+int model_state_valid(Component *c) {
+    if (c->m.zoh != (I(scheme) == SCHEME_ZOH))
+        return state_invalid(c, "scheme %d differs from the scheme parameter's", c->m.zoh);
+    return lti_state_valid(c, &c->m.trap, 2, 1, "the trapezoid state") &&
+           device_state_valid(c, &c->m.device);
+}
+
 int model_outputs(Component *c) {
     if (c->m.zoh) {
         const Device *d = &c->m.device;

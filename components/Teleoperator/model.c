@@ -56,6 +56,17 @@ int model_setup(Component *c) {
     return 0;
 }
 
+int model_state_valid(Component *c) {
+    const ModelData *m = &c->m;
+    if (m->pd != (I(mode) == MODE_PD) || m->zoh != (I(scheme) == SCHEME_ZOH))
+        return state_invalid(c, "mode %d or scheme %d differs from its parameter's", m->pd, m->zoh);
+    if (m->pd && m->zoh) /* the physical slave: its device; the tracking state unused */
+        return lti_state_valid(c, &m->track, 0, 1, "the tracking state") &&
+               device_state_valid(c, &m->device);
+    return m->pd ? lti_state_valid(c, &m->track, 3, 2, "the pd state")
+                 : lti_state_valid(c, &m->track, 0, 1, "the tracking state");
+}
+
 int model_outputs(Component *c) {
     ModelData *m = &c->m;
     if (m->pd && !m->zoh) {
