@@ -31,7 +31,8 @@ from pathlib import Path
 
 from ..config import ConfigError, Document, load_document
 from ..paths import CONFIGS_DIR, resolve_config
-from .definition import Check, is_study, parse_checks, point_document
+from ..checks_section import Check, point_document
+from .definition import is_study, parse_checks
 from .evaluate import Point, check_to_dict, evaluate
 
 DEFAULT_OUT = Path("out") / "checks"
@@ -211,8 +212,8 @@ def _subdir(label: str) -> Path:
 # ---------------------------------------------------------------- running
 
 def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden: bool = False,
-               on_config=None, log=None, scheduler: str | None = None, tls=None,
-               dashboard: str | None = None) -> Report:
+               force: bool = False, on_config=None, log=None, scheduler: str | None = None,
+               tls=None, dashboard: str | None = None) -> Report:
     """Run the checks of every config named by ``paths``.
 
     Parameters
@@ -227,7 +228,11 @@ def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden
     overrides : iterable of str
         ``DOTTED.PATH=VALUE`` applied to every config (``--set``).
     update_golden : bool
-        Write the references of the golden checks instead of comparing.
+        Write the references of the golden checks instead of comparing. A reference outside
+        its config's folder, or over a file that is not a golden reference, is a mistake of
+        that config (:func:`~orchestrator.checks.golden.check_replaceable`) unless ``force``.
+    force : bool
+        With ``update_golden``: write such references too.
     on_config : callable, optional
         Called with each :class:`ConfigReport` as soon as it is done.
     log : callable, optional
@@ -251,8 +256,8 @@ def run_checks(paths, *, out=None, workers: int = 1, overrides=(), update_golden
         :class:`ConfigReport`).
     """
     files = discover(paths, log)
-    runner = _Runner(Path(out) if out else DEFAULT_OUT, workers, update_golden, log, scheduler,
-                     tls, dashboard)
+    runner = _Runner(Path(out) if out else DEFAULT_OUT, workers, update_golden, force, log,
+                     scheduler, tls, dashboard)
     began = time.perf_counter()
     reports = []
     try:
@@ -284,9 +289,9 @@ def _json(value):
 
 
 class _Runner:
-    def __init__(self, out: Path, workers: int, update_golden: bool, log, scheduler=None,
-                 tls=None, dashboard=None):
-        self.out, self.workers, self.update_golden = out, int(workers), update_golden
+    def __init__(self, out: Path, workers: int, update_golden: bool, force: bool, log,
+                 scheduler=None, tls=None, dashboard=None):
+        self.out, self.workers, self.update_golden, self.force = out, int(workers), update_golden, force
         self.log = log or (lambda message: None)
         self.scheduler, self.tls, self.dashboard = scheduler, tls, dashboard
         self._client = self._cluster = None
@@ -325,6 +330,12 @@ class _Runner:
 
             system = _validated(doc)
             checks = parse_checks(doc, system)
+            if self.update_golden:
+                from .golden import check_replaceable
+
+                for check in checks:
+                    if check.kind == "golden":
+                        check_replaceable(check, doc, self.force)
             if not checks:
                 report.skipped, report.skipped_kind = "no [checks] in this config", "no checks"
                 return report
