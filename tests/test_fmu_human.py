@@ -1,5 +1,7 @@
 """Human FMU: intended-motion profiles and the arm impedance law, against numpy/scipy."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.signal
@@ -281,3 +283,55 @@ def test_csv_reads_decimal_points_in_a_comma_locale(slave, tmp_path, monkeypatch
     finally:
         locale.setlocale(locale.LC_NUMERIC, saved)
     check_csv_run(t, x, v, *read_table(path), COMMON["t_start"], COMMON["offset"])
+
+
+@pytest.mark.parametrize("uri, found", [
+    ("{res_uri}", True),                                  # file:///abs/resources
+    ("file://localhost{res_path}", True),                 # the local host named
+    ("file:{res_path}", True),                            # RFC 8089's short form
+    ("file:///%%%%", False),                              # malformed escapes: not "/"
+    ("file:///tmp/%00x", False),                          # an escaped NUL
+    ("file://fileserver/share{res_path}", False),         # another host: not //fileserver/share
+    ("http://localhost{res_path}", False),                # another scheme
+])
+def test_the_resource_location_is_read_as_a_local_file_uri_or_refused(fmu, tmp_path, monkeypatch, uri, found):
+    """fmuResourceLocation (FMI 2.0, 2.1.7: a URI) names the folder where a relative csv_file is
+    looked up; anything that is not a local file URI is refused with a warning (the file is then
+    looked up as given), never turned into another path."""
+    from ctypes import byref
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave, fmi2CoSimulation
+
+    from orchestrator.fmu import _callbacks
+
+    folder = extract(str(fmu("Human")), unzipdir=str(tmp_path / "human"))
+    resources = Path(folder) / "resources"
+    (resources / "mine.csv").write_text("t,x_d\n0,0\n1,0.01\n")
+    monkeypatch.chdir(tmp_path)  # "mine.csv" as given: not here
+    md = read_model_description(folder)
+    messages = []
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="h")
+    callbacks = _callbacks(messages)  # the project's driver: the variadic messages formatted
+    text = uri.format(res_uri=resources.as_uri(), res_path=str(resources))
+    slave.callbacks = callbacks
+    slave.component = slave.fmi2Instantiate(b"h", fmi2CoSimulation, md.guid.encode(), text.encode(),
+                                            byref(callbacks), 0, 1)
+    assert slave.component
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.setString([vr["csv_file"]], ["mine.csv"])
+        profile = next(v for v in md.modelVariables if v.name == "profile")
+        slave.setInteger([vr["profile"]], [int(next(i.value for i in profile.declaredType.items if i.name == "csv"))])
+        try:
+            slave.exitInitializationMode()
+            loaded = True
+        except Exception:
+            loaded = False
+        assert loaded == found, messages
+        if not found:
+            assert any("fmuResourceLocation" in m and "is not used" in m for m in messages), messages
+    finally:
+        slave.fmi2FreeInstance(slave.component)

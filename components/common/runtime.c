@@ -113,20 +113,50 @@ char *runtime_strdup(const char *s) {
     return d;
 }
 
-/* file:///a/b%20c -> /a/b c ; NULL when not a file URI */
-static char *uri_to_path(const char *uri) {
+static int hex_digit(char ch) {
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+/* The local path of a file URI (RFC 8089): file:///a/b%20c, file://localhost/a/b%20c and
+ * file:/a/b%20c -> /a/b c. NULL (and *why set) for anything else: no URI, another scheme, a
+ * remote host (file://host/share is not a local path), a relative path, a malformed or NUL
+ * percent escape (file:///%%%% is not "/"). */
+static char *uri_to_path(const char *uri, const char **why) {
     const char *p;
     char *out, *o;
-    if (!uri || strncmp(uri, "file:", 5) != 0) return NULL;
+    *why = NULL;
+    if (!uri) return NULL;
+    if (strncmp(uri, "file:", 5) != 0) {
+        *why = "not a file: URI";
+        return NULL;
+    }
     p = uri + 5;
-    if (strncmp(p, "///", 3) == 0) p += 2;
-    else if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    if (strncmp(p, "//", 2) == 0) {
+        p += 2;
+        if (strncmp(p, "localhost/", 10) == 0) p += 9;
+        else if (*p != '/') {
+            *why = "it names a remote host (only local files are read)";
+            return NULL;
+        }
+    }
+    if (*p != '/') {
+        *why = "its path is not absolute";
+        return NULL;
+    }
     out = malloc(strlen(p) + 1);
     if (!out) return NULL;
     for (o = out; *p; p++) {
-        if (p[0] == '%' && p[1] && p[2]) {
-            char hex[3] = {p[1], p[2], 0};
-            *o++ = (char)strtol(hex, NULL, 16);
+        if (*p == '%') {
+            int hi = p[1] ? hex_digit(p[1]) : -1, lo = (hi >= 0 && p[2]) ? hex_digit(p[2]) : -1;
+            if (hi < 0 || lo < 0 || (hi == 0 && lo == 0)) {
+                free(out);
+                *why = "it has a malformed percent escape";
+                return NULL;
+            }
+            *o++ = (char)(16 * hi + lo);
             p += 2;
         } else {
             *o++ = *p;
@@ -257,7 +287,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                   fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
         goto fail;
     }
-    c->resources = uri_to_path(fmuResourceLocation);
+    {
+        const char *why;
+        c->resources = uri_to_path(fmuResourceLocation, &why);
+        if (why)
+            log_warning(c, "fmi2Instantiate: fmuResourceLocation '%s' is not used: %s; files are looked up "
+                        "as given", fmuResourceLocation, why);
+    }
     set_defaults(c);
     c->state = ST_INSTANTIATED;
     if (model_instantiate(c) != 0) {
