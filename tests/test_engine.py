@@ -21,6 +21,8 @@ from orchestrator.paths import CONFIGS_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = CONFIGS_DIR
+# the eye loop on one rate, the idealised device: one algebraic loop through every block
+EYE_SINGLE_RATE = ROOT / "tests" / "data" / "eye_single_rate.toml"
 
 
 def plan_of(config, *overrides):
@@ -83,7 +85,7 @@ def test_loop_statistics_match_the_linear_loop(fmus):
     """These FMUs are linear, so an exact Jacobian converges in one Newton iteration. The one of
     t = 0 lacks the feedthrough that needs a step size (trapezoidal HSI, the environment's mass
     term): at the second point it falls short once and is replaced, then it holds."""
-    plan = plan_of(CONFIGS / "eye_surgery.toml", "simulation.stop=0.5")
+    plan = plan_of(EYE_SINGLE_RATE, "simulation.stop=0.5")
     trace = run_with(plan, run_plan)
     (loop,) = trace.stats["loops"]
     assert loop["jacobians"] == 2

@@ -25,7 +25,9 @@ from orchestrator.paths import CONFIGS_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 SECTION5 = CONFIGS_DIR / "section5.toml"
-EYE = CONFIGS_DIR / "eye_surgery.toml"
+# the eye loop on one rate (the idealised device): SSP 1.0 cannot say the shipped eye's
+# [simulation.substeps] and export-ssp refuses it (tests/test_multirate.py)
+EYE = ROOT / "tests" / "data" / "eye_single_rate.toml"
 
 
 def system(path, *overrides):

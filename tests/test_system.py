@@ -15,6 +15,8 @@ from orchestrator.system import ConfigWarning, load_system
 
 DATA = Path(__file__).parent / "data"
 SECTION5 = DATA / "loop.toml"
+# the eye loop on one rate: Jacobi has no multi-rate plan, so not the shipped eye's substeps
+EYE_SINGLE_RATE = DATA / "eye_single_rate.toml"
 DIRECT = CONFIGS_DIR / "variants" / "section5_direct.toml"
 LOOP = {"scattering_l.u_l", "channel.u_r", "channel.v_l", "scattering_r.xdot_s",
         "scattering_r.v_r", "teleoperator.xdot_s", "teleoperator.f_e", "environment.f_e"}
@@ -196,7 +198,7 @@ def test_jacobi_on_an_algebraic_loop_warns_at_plan_time_and_in_the_summary():
 
     with pytest.warns(ConfigWarning, match=r'jacobi" cannot solve the algebraic loop of this system '
                       r'\(12 signals: human.f_h'):
-        result = simulate(CONFIGS_DIR / "eye_surgery.toml", ["simulation.stop=0.01", 'simulation.method="jacobi"'],
+        result = simulate(EYE_SINGLE_RATE, ["simulation.stop=0.01", 'simulation.method="jacobi"'],
                           progress=False)
     assert any("cannot solve the algebraic loop" in w for w in result.summary["warnings"])
     with warnings.catch_warnings():
