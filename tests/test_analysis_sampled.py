@@ -37,6 +37,14 @@ STARTUP = ["components.channel.T1=0.0104",           # fractional: 10.4 steps
            f"components.human.frequency={W_HUMAN}"]
 
 
+# The eye loop as it was before the device as built: the idealised device, one rate. The tests of
+# the machinery (the recursion, Jacobi, drift, frequency response) start from it; the shipped
+# configs (physical device, hand and device at step/10) are the multi-rate cases beside them.
+EYE = "tests/data/eye_single_rate.toml"
+SHIPPED_EYE = "configs/eye_surgery.toml"
+EYE_PD = "configs/variants/eye_pd.toml"  # shipped: both devices physical, four blocks at step/10
+
+
 # eye_surgery.toml with the hand wired to the handle's true motion (the physical device's x_m,
 # xdot_m are the measured signals the controller uses)
 HANDLE = ("connections=[" + ", ".join(f'"{c}"' for c in [
@@ -65,6 +73,46 @@ def loop_of(config, overrides=()):
         return sampled_loop(load_system(config, list(overrides)))
 
 
+def multisine(human, t):
+    """The Human's multisine ``x_d, xdot_d, xddot_d`` at times ``t``, from its definition
+    (docs/components.md "Profiles": log-spaced lines, Schroeder phases, the gain from the peak
+    over the first period of the slowest line on N = ceil(64 w1/w0) + 1 points)."""
+    A, w0, w1, n = (human.value(k) for k in ("amplitude", "w0", "w1", "n_sines"))
+    n = int(n)
+    i = np.arange(1, n + 1)
+    w = w0 * (w1 / w0) ** ((i - 1) / (n - 1)) if n > 1 else np.array([w0])
+    phase = -np.pi * i * (i - 1) / n
+    grid = 2 * np.pi / w0 * np.arange(min(math.ceil(64 * w1 / w0), 2 ** 22) + 1) / min(
+        math.ceil(64 * w1 / w0), 2 ** 22)
+    a = A / np.max(np.abs(np.sin(np.outer(grid, w) + phase).sum(1)))
+    tau = np.asarray(t) - human.value("t_start")
+    on = (tau >= 0)[:, None]
+    arg = np.outer(tau, w) + phase
+    x = human.value("offset") + a * np.sum(on * np.sin(arg), 1)
+    return x, a * np.sum(on * w * np.cos(arg), 1), -a * np.sum(on * w ** 2 * np.sin(arg), 1)
+
+
+def hand_inputs(config, overrides, loop, result):
+    """The Human's intended motion as the sampled loop takes it: at the points, recorded by the
+    co-simulation; in a multi-rate plan also at every substep (``name@j`` at ``t_k + j h/n``),
+    which the record does not hold: computed from the profile, and checked against the record
+    at the points (the same times: 1e-15 of the amplitude)."""
+    inputs = {"human.x_d": result["human.x_d"], "human.xdot_d": result["human.xdot_d"]}
+    n = loop.substeps.get("human", 1)
+    if n == 1:
+        return inputs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        human = load_system(config, list(overrides)).components["human"]
+    assert human.choice("profile") == "multisine"
+    x, _, _ = multisine(human, result["time"])
+    np.testing.assert_allclose(x, result["human.x_d"], rtol=0, atol=1e-15 * human.value("amplitude"))
+    for j in range(1, n):
+        x, v, a = multisine(human, result["time"] + j * (loop.h / n))
+        inputs |= {f"human.x_d@{j}": x, f"human.xdot_d@{j}": v, f"human.xddot_d@{j}": a}
+    return inputs
+
+
 def startup_inputs(result):
     """The exogenous signals of the STARTUP case the co-simulation does not record."""
     t = result["time"]
@@ -73,33 +121,35 @@ def startup_inputs(result):
 
 
 @pytest.mark.parametrize("config, overrides, more", [
-    ("configs/eye_surgery.toml", ["simulation.stop=0.3"], None),
+    (EYE, ["simulation.stop=0.3"], None),
     ("configs/section5.toml", ["simulation.stop=0.1"], None),
     ("configs/msd.toml", ["simulation.stop=0.3"], None),
     ("configs/variants/section5_wave.toml", ["simulation.stop=0.1"], None),
     ("configs/variants/section5_pd.toml", ["simulation.stop=0.1"], None),
-    ("configs/variants/eye_pd.toml", ["simulation.stop=0.3"], None),
-    ("configs/variants/eye_pd.toml", ["simulation.stop=0.3", 'components.hsi.scheme="zoh"',
-                                      'components.teleoperator.scheme="zoh"'], None),
-    ("configs/eye_surgery.toml", ["simulation.stop=0.3", 'simulation.method="jacobi"',
-                                  "components.hsi.f_m=0.5"], None),  # a held input's start value
-    ("configs/eye_surgery.toml", ["simulation.stop=0.3", "components.scattering_l.s_v=0.1",
-                                  "components.scattering_l.s_f=20.0"], None),  # master-side scaling
-    ("configs/eye_surgery.toml", ["simulation.stop=0.3", *STARTUP], startup_inputs),
-    ("configs/eye_surgery.toml", ["simulation.stop=0.3", 'simulation.method="jacobi"', *STARTUP],
-     startup_inputs),
-    *[("configs/eye_surgery.toml", overrides, None) for overrides in PHYSICAL_HSI.values()],
-    ("configs/variants/eye_pd.toml", [*PHYSICAL_HSI["difference"], 'components.teleoperator.scheme="zoh"',
-                                      'components.teleoperator.velocity="filtered"',
-                                      "components.teleoperator.f_c=60.0"], None),
-], ids=["eye", "section5", "msd", "section5_wave", "section5_pd", "eye_pd", "eye_pd_zoh",
+    (EYE_PD, ["simulation.stop=0.3"], None),
+    # the idealised devices under the same four substepped blocks
+    (EYE_PD, ["simulation.stop=0.3", 'components.hsi.scheme="trapezoid"',
+              'components.teleoperator.scheme="trapezoid"'], None),
+    (EYE, ["simulation.stop=0.3", 'simulation.method="jacobi"',
+           "components.hsi.f_m=0.5"], None),  # a held input's start value
+    (EYE, ["simulation.stop=0.3", "components.scattering_l.s_v=0.1",
+           "components.scattering_l.s_f=20.0"], None),  # master-side scaling
+    (EYE, ["simulation.stop=0.3", *STARTUP], startup_inputs),
+    (EYE, ["simulation.stop=0.3", 'simulation.method="jacobi"', *STARTUP], startup_inputs),
+    *[(EYE, overrides, None) for overrides in PHYSICAL_HSI.values()],  # the device at one rate
+    *[(SHIPPED_EYE, ["simulation.stop=0.3", f'components.hsi.velocity="{velocity}"',
+                     "components.hsi.v0=0.01"], None) for velocity in PHYSICAL_HSI],
+    (EYE_PD, [*PHYSICAL_HSI["difference"], 'components.teleoperator.velocity="filtered"',
+              "components.teleoperator.f_c=60.0"], None),
+], ids=["eye", "section5", "msd", "section5_wave", "section5_pd", "eye_pd", "eye_pd_idealised",
         "eye_jacobi", "eye_scaled", "eye_startup", "eye_startup_jacobi",
-        *(f"eye_hsi_zoh_{velocity}" for velocity in PHYSICAL_HSI), "eye_pd_physical_estimates"])
+        *(f"eye_hsi_zoh_{velocity}" for velocity in PHYSICAL_HSI),
+        *(f"shipped_eye_{velocity}" for velocity in PHYSICAL_HSI), "eye_pd_physical_estimates"])
 def test_simulate_reproduces_the_cosimulation(config, overrides, more):
     loop = loop_of(config, overrides)
     record = ",".join(f'"{name}"' for name in loop.output_names)
     result = simulate(config, [*overrides, f"record.signals=[{record}]"])
-    inputs = {"human.x_d": result["human.x_d"], "human.xdot_d": result["human.xdot_d"]}
+    inputs = hand_inputs(config, overrides, loop, result)
     inputs |= more(result) if more else {}
     model = loop.simulate(inputs)
     for j, name in enumerate(loop.output_names):
@@ -137,7 +187,7 @@ def test_what_is_not_linear_is_refused_naming_the_instance(override, why):
 
 
 def test_drift_modes_are_the_equilibria_positions_are_free_to_take():
-    loop = loop_of("configs/eye_surgery.toml")
+    loop = loop_of(EYE)
     drift = loop.drift_basis()
     np.testing.assert_allclose(loop.A @ drift, drift, atol=1e-12)
     modes = loop.drift_modes()
@@ -168,14 +218,15 @@ def growth_rate(result, signal="hsi.xdot_m"):
 
 
 @pytest.mark.parametrize("config, overrides, stop", [
-    # eye_pd.toml: "standard wave variables ... the loop diverges"
-    ("configs/variants/eye_pd.toml", WAVE10, 4.0),
+    # eye_pd.toml: "standard wave variables ... the loop diverges" (on the devices as built at
+    # rho = 1.0075, 7.5 /s: it passes 1e12 at 3.6 s)
+    (EYE_PD, [*WAVE10, "simulation.divergence_bound=1e300"], 4.0),
     # direct force reflection once the delay is long enough (stable at the shipped 0.5 ms)
     ("configs/variants/section5_direct.toml",
      ["components.channel.T1=0.02", "components.channel.T2=0.02",
       "simulation.divergence_bound=1e300"], 4.0),  # (it passes 1e12 within the 4 s)
     # Jacobi breaks the right block's loop with the eye by a step
-    ("configs/eye_surgery.toml", ['simulation.method="jacobi"'], 1.0),
+    (EYE, ['simulation.method="jacobi"'], 1.0),  # (no multi-rate plan under Jacobi)
 ], ids=["eye_pd_wave", "direct_20ms", "eye_jacobi"])
 def test_unstable_designs_grow_at_the_spectral_radius(config, overrides, stop):
     overrides = [*overrides, *KICK, f"simulation.stop={stop}"]
@@ -204,14 +255,23 @@ def test_stable_designs_decay_at_the_spectral_radius(config, overrides, stop):
     assert growth_rate(result) == pytest.approx(math.log(rho) / loop.h, rel=0.02)
 
 
-def test_frequency_response_is_the_periodic_steady_state():
-    loop = loop_of("configs/eye_surgery.toml")
+@pytest.mark.parametrize("config", [EYE, SHIPPED_EYE], ids=["eye", "shipped_eye"])
+def test_frequency_response_is_the_periodic_steady_state(config):
+    """Periodic inputs at the FFT bins of N points: the last period's DFT ratio is the frequency
+    response. In the shipped multi-rate plan the hand's x_d is also sampled at the substeps
+    (``human.x_d@j`` at ``t_k + j h/n``): the same sinusoids at those times."""
+    loop = loop_of(config)
     N, periods, bins = 1000, 8, np.array([1, 3, 7, 20, 50, 160])  # 2 pi k rad/s at h = 1 ms
-    k = np.arange(N * periods)
-    rng = np.random.default_rng(0)
-    x_d = np.sum(np.sin(2 * np.pi * np.outer(k, bins) / N + rng.uniform(0, 2 * np.pi, len(bins))), 1)
-    y = loop.simulate({"human.x_d": 1e-3 * x_d})[-N:]  # rho^7000 ~ 1e-24: transient gone
-    U = np.fft.rfft(1e-3 * x_d[-N:])[bins]
+    t = np.arange(N * periods) * loop.h
+    phases = np.random.default_rng(0).uniform(0, 2 * np.pi, len(bins))
+
+    def x_d(times):
+        return 1e-3 * np.sum(np.sin(2 * np.pi * np.outer(times, bins) / (N * loop.h) + phases), 1)
+
+    n = loop.substeps.get("human", 1)
+    inputs = {"human.x_d": x_d(t)} | {f"human.x_d@{j}": x_d(t + j * loop.h / n) for j in range(1, n)}
+    y = loop.simulate(inputs)[-N:]  # rho^7000 ~ 1e-21: transient gone
+    U = np.fft.rfft(x_d(t)[-N:])[bins]
     w = 2 * np.pi * bins / (N * loop.h)
     for output in ("hsi.xdot_m", "scattering_l.f_m", "channel.u_r", "environment.f_e"):
         measured = np.fft.rfft(y[:, loop.output_names.index(output)])[bins] / U
@@ -307,5 +367,5 @@ def test_the_device_options_that_are_not_linear_time_invariant_are_refused(overr
     makes the loop periodic (the blocks model it, sampled_loop does not compose it); options the
     FMU refuses are refused; each names the instance."""
     with pytest.raises(NotLinear, match=why) as error:
-        loop_of("configs/eye_surgery.toml", overrides)
+        loop_of(EYE, overrides)  # (the idealised device's scheme refuses velocity, as the FMU)
     assert error.value.instance == overrides[-1].split(".")[1]
