@@ -159,14 +159,28 @@ def test_experiment_is_deterministic(tmp_path, fmus):
     assert (tmp_path / "a" / "experiment.json").read_bytes() == (tmp_path / "b" / "experiment.json").read_bytes()
 
 
+def idealised_config(path: Path, doc=None) -> Path:
+    """configs/eye_experiment.toml (or ``doc``) on the idealised device at one rate (HSI scheme
+    trapezoid, no [simulation.substeps]): the HSI's ideal sensors, whose ``x_m`` is the
+    trapezoidal integral of ``xdot_m`` as the environment's own, and a device whose discrete
+    impedance is known in closed form."""
+    doc = doc if doc is not None else tomlkit.parse(CONFIG.read_text())
+    doc["simulation"].pop("substeps")
+    doc["components"]["hsi"]["scheme"] = "trapezoid"
+    path.write_text(tomlkit.dumps(doc))
+    return path
+
+
 def msd_config(path: Path, m: float, b: float, k: float) -> Path:
-    """configs/eye_experiment.toml with a mass-spring-damper environment and no delay."""
+    """configs/eye_experiment.toml with a mass-spring-damper environment and no delay, on the
+    idealised device (:func:`idealised_config`: LS3 reads x_m, which on the device as built is
+    the exact sample of the handle's motion, not the environment's trapezoidal integral; M then
+    moves by 1.7 %)."""
     doc = tomlkit.parse(CONFIG.read_text())
     doc["components"]["environment"] = {"fmu": "MassSpringDamper", "m": m, "b": b, "k": k}
     doc["components"]["channel"]["T1"] = doc["components"]["channel"]["T2"] = 0.0
     doc.pop("environment_family")
-    path.write_text(tomlkit.dumps(doc))
-    return path
+    return idealised_config(path, doc)
 
 
 def test_zero_delay_identifies_the_environment(tmp_path, fmus):
@@ -180,12 +194,16 @@ def test_zero_delay_identifies_the_environment(tmp_path, fmus):
         assert found == pytest.approx(expected, rel=5e-3)
 
 
-def test_handle_sensor_adds_the_device(shipped, tmp_path):
+def test_handle_sensor_adds_the_device(tmp_path, fmus):
     """force = "f_sensor" (the HSI's handle sensor, f_sensor = f_h): what is identified is the
     displayed impedance plus the whole device, m_d s' + b_d with the trapezoidal HSI's
-    s' = j (2/h) tan(w h/2), to 1e-6 relative (measured 1e-8)."""
-    _, document = run(tmp_path, ['experiment.force="f_sensor"'], ["wave_b10"])
-    sensed, displayed = frf(design(document, "wave_b10")), frf(design(shipped[1], "wave_b10"))
+    s' = j (2/h) tan(w h/2), to 1e-6 relative (measured 1e-8). On the idealised device
+    (:func:`idealised_config`); the device as built has no such closed form under the
+    substepped hand."""
+    config = idealised_config(tmp_path / "idealised.toml")
+    _, document = run(tmp_path / "sensor", ['experiment.force="f_sensor"'], ["wave_b10"], config=config)
+    _, shown = run(tmp_path / "displayed", [], ["wave_b10"], config=config)
+    sensed, displayed = frf(design(document, "wave_b10")), frf(design(shown, "wave_b10"))
     w = np.array(design(document, "wave_b10")["frf"]["w"])
     device = 0.3 * 1j * (2 / H) * np.tan(w * H / 2) + 0.5
     np.testing.assert_allclose(sensed - displayed, device, rtol=1e-6)
