@@ -22,6 +22,7 @@ from orchestrator.stability_map import point, variant
 from orchestrator.system import system_from_document
 
 CONFIGS = ["configs/eye_surgery.toml", "configs/section5.toml", "configs/msd.toml", "configs/eye_experiment.toml"]
+EYE_SINGLE_RATE = "tests/data/eye_single_rate.toml"  # the eye loop with every block at the one step
 DEVICE = ['components.hsi.scheme="zoh"']  # the physical device: force held by the DAC
 TABLE1 = np.array([[76.51, -2.8], [-2.8, 4.28]])
 RATES = (250.0, 1000.0, 2500.0, 10000.0)
@@ -117,10 +118,13 @@ def test_the_paper_designs_that_fail_on_the_device_are_refused():
 
 def side_response(system, instances, drive, measure, w):
     """The FRF of one side from the full sampled model of its instances alone (the cut inputs
-    exogenous): independent of the certificate's reduction to polynomials."""
+    exogenous, a fast group keeping its members among them): independent of the certificate's
+    reduction to polynomials."""
+    groups = [(n, tuple(m for m in members if m in instances)) for n, members in system.fast_groups]
     part = dataclasses.replace(system, components={n: c for n, c in system.components.items() if n in instances},
                                connections=[c for c in system.connections
-                                            if c.source[0] in instances and c.target[0] in instances])
+                                            if c.source[0] in instances and c.target[0] in instances],
+                               fast_groups=[(n, members) for n, members in groups if members])
     return sampled_loop(part).frequency_response(drive, measure, w)
 
 
@@ -166,8 +170,9 @@ def test_sampled_indices_unit_circle_against_the_discrete_kyp_lmi(config):
 @pytest.mark.parametrize("m, h", [(0.5, 1e-3), (0.3, 4e-3), (2.0, 1e-4)])
 def test_zoh_mass_has_delta_minus_h_over_2m(m, h):
     # a mass behind a zero-order hold, velocity sampled: v_{k+1} = v_k + h f_k / m, so
-    # Y(z) = (h/m) / (z - 1) and Re Y(e^{jwh}) = -h / (2m) at every w (the hold's half-step lag)
-    doc = load_document("configs/eye_surgery.toml", [*DEVICE, f"components.hsi.m_d={m}", "components.hsi.b_d=0.0",
+    # Y(z) = (h/m) / (z - 1) and Re Y(e^{jwh}) = -h / (2m) at every w (the hold's half-step lag);
+    # the HSI block alone at the loop's rate (the shipped eye steps it at step/10)
+    doc = load_document(EYE_SINGLE_RATE, [*DEVICE, f"components.hsi.m_d={m}", "components.hsi.b_d=0.0",
                                                      f"simulation.step={h}", "components.channel.T1=0.0",
                                                      "components.channel.T2=0.0"])
     system = quiet(doc)

@@ -21,6 +21,9 @@ from orchestrator.system import load_system
 
 EYE = "configs/eye_surgery.toml"
 PHYSICAL = ['components.hsi.scheme="zoh"']
+# the eye loop with the hand sampled at the loop's rate (no substeps): there the operator side is
+# the HSI block and the hand at one step, whose indices have the closed forms the tests state
+EYE_SINGLE_RATE = "tests/data/eye_single_rate.toml"
 
 
 @pytest.fixture(scope="module")
@@ -79,16 +82,19 @@ def test_the_sampled_constraint_costs_J_and_the_free_set_contains_the_others(eye
 def test_bilinear_device_keeps_its_continuous_indices_and_the_held_one_loses_passivity():
     """The trapezoidal HSI is the bilinear image of the continuous one (positive realness kept):
     its sampled indices are the continuous (0, b_d + B_h); the held force on the device makes
-    delta_l < 0 (Re Y of a held mass is negative on the circle)."""
+    delta_l < 0 (Re Y of a held mass is negative on the circle), at one rate and in the shipped
+    loop, where the hand acts on the handle at step/10 but the DAC still holds f_m over the step."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        trap = certificate.sides(load_system(EYE))
-        zoh = certificate.sides(load_system(EYE, PHYSICAL))
-    system = load_system(EYE)
+        trap = certificate.sides(load_system(EYE_SINGLE_RATE))
+        zoh = certificate.sides(load_system(EYE_SINGLE_RATE, PHYSICAL))
+        shipped = certificate.sides(load_system(EYE))
+    system = load_system(EYE_SINGLE_RATE)
     damping = float(system.components["hsi"].value("b_d")) + float(system.components["human"].value("B_h"))
     ind = certificate.sampled_indices(trap.operator, -1.0)
     assert abs(ind.delta) <= 1e-9 and ind.eps == pytest.approx(damping, rel=1e-6)
     assert certificate.sampled_indices(zoh.operator, -1.0).delta < -1e-4
+    assert certificate.sampled_indices(shipped.operator, -1.0).delta < -1e-4
 
 
 def test_optimize_cli_sampled_by_default_for_the_physical_device(tmp_path):
@@ -109,9 +115,11 @@ def test_optimize_cli_sampled_by_default_for_the_physical_device(tmp_path):
 def test_a_device_too_light_for_the_rate_is_a_clear_error_that_says_what_would_pass(tmp_path):
     """A 10 g device at 1 kHz: the held force's shortage of passivity (about h / (2 m_d) in its
     admittance) is more than the loop can absorb; the error names the rate or damping that is
-    enough, and each named change does pass (checked by running optimize with it)."""
+    enough, and each named change does pass (checked by running optimize with it). The hand
+    sampled at the loop's rate (EYE_SINGLE_RATE), where the shortage is h / (2 m_d); in the
+    shipped loop the hand at step/10 on the handle absorbs part of it and 10 g passes."""
     runner = CliRunner()
-    base = ["optimize", EYE, "--set", PHYSICAL[0], "--set", "components.hsi.m_d=0.01", "--class", "symmetric",
+    base = ["optimize", EYE_SINGLE_RATE, "--set", PHYSICAL[0], "--set", "components.hsi.m_d=0.01", "--class", "symmetric",
             "--out", str(tmp_path)]
     res = runner.invoke(main, base)
     assert res.exit_code != 0 and "Traceback" not in res.output
