@@ -164,7 +164,8 @@ def test_spectral_radius_entries_are_the_sampled_loop_of_the_same_config(shipped
                    else next(p["rho"] for p in entry["sweep"] if p["T1"] == T))
             assert got == pytest.approx(rho, rel=1e-12), (name, design, T)
     # the documented values (docs/analysis.md section 7, the configs' checks)
-    assert design_of(loop_of(document, "eye"), "tdpa")["stability"]["spectral_radius"] == pytest.approx(0.992272, abs=1e-6)
+    # (the eye loop is configs/eye_surgery.toml's, on the physical device: its [checks.stable] comment)
+    assert design_of(loop_of(document, "eye"), "tdpa")["stability"]["spectral_radius"] == pytest.approx(0.993247, abs=1e-6)
     assert design_of(loop_of(document, "section5"), "none")["stability"]["spectral_radius"] == pytest.approx(0.98476, abs=1e-5)
 
 
@@ -287,26 +288,66 @@ def test_a_config_without_compare_is_its_own_loop_and_a_tdpa_channel_is_refused(
         "wave", "none")
 
 
+def _printed_design(line):
+    """``(B, theta in rad, J)`` of a demo design line (B to 4 digits, theta to 0.01 deg)."""
+    B = re.search(r"B = \[\[(\S+), (\S+)\], \[(\S+), (\S+)\]\]", line).groups()
+    theta = float(re.search(r"theta = (\S+) deg", line).group(1))
+    J = float(re.search(r"J = (\S+)$", line).group(1))
+    return np.array([float(b) for b in B]).reshape(2, 2), np.radians(theta), J
+
+
 def test_demo_prints_the_best_certified_design_beside_the_papers(fmus, tmp_path):
-    """telecosim demo: both designs and the config's, |Z_h| (co-simulated and eq. 7) and rel. err.
-    per multisine frequency, and J of each, which are the optimisers' (relative 1e-12): the
-    certified family's optimum is never worse than the paper's eq. (4) optimum."""
-    from orchestrator.optimize import certified_optimum, family_optimum
+    """telecosim demo on the shipped eye (the physical device, hand and device at step/10): the
+    sampled-certified optimum of [optimize]'s class (symmetric/signed), the paper's eq. (4) optimum
+    and the most transparent sampled-certified design; |Z_h| co-simulated against eq. (7) (0.1 %);
+    the paper's J is the eq. (4) optimiser's (1e-5: 6 printed digits), the certified one costs at
+    least as much (one constraint more) and is the J of its printed M (1e-3: B printed to 4
+    digits); the stability section against the sampled loop and the certificate computed here:
+    the paper's design refused and growing at 20 steps round trip (rho printed to 1e-7), the
+    certified one (as printed) decaying at every tried delay."""
+    from orchestrator.analysis.certificate import certify, sides
+    from orchestrator.optimize import certified_optimum, design_assignments, design_values
 
     result = CliRunner().invoke(main, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
-    out = result.output
-    assert "best certified: certified family optimum at c = 0" in out
-    assert "the paper's:    eq. (4) optimum, symmetric/signed B" in out
-    rows = [line.split() for line in out.splitlines() if line[:11].strip().replace(".", "").isdigit()]
+    lines = result.output.splitlines()
+    assert 'the haptic device as built: force held by the DAC over the step (hsi.scheme = "zoh")' in lines[0]
+    certified = next(line for line in lines
+                     if line.startswith("  certified:       symmetric/signed B under the sampled certificate"))
+    assert any(line.startswith("  the paper's:     eq. (4) optimum, symmetric/signed B") for line in lines)
+    best = next(line for line in lines if line.startswith("  most transparent: sampled-certified"))
+    rows = [line.split() for line in lines if line[:11].strip().replace(".", "").isdigit()]
     assert len(rows) == 5 and all(len(row) == 10 for row in rows)
     for row in rows:  # co-simulated |Z_h| equals eq. (7) for both co-simulated designs (0.1 %)
         assert abs(float(row[2]) / float(row[3]) - 1) < 1e-3 and abs(float(row[5]) / float(row[6]) - 1) < 1e-3
+    eye = LOOPS["eye"]
     case = case_of("eye")
-    best = family_optimum(case.env, case.T, "signed", 100.0, case.grid).J
-    paper = certified_optimum(case.env, case.T, "symmetric", "signed", 100.0, case.grid).J
-    J = [float(x) for x in next(line for line in out.splitlines() if "J on [grid]" in line).split()[3:]]
-    assert J[0] == pytest.approx(best, rel=1e-5) and J[1] == pytest.approx(paper, rel=1e-5) and best <= paper
+    paper = certified_optimum(case.env, case.T, "symmetric", "signed", 100.0, case.grid)
+    J = [float(x) for x in next(line for line in lines if "J on [grid]" in line).split()[3:]]
+    assert J[1] == pytest.approx(paper.J, rel=1e-5) and J[0] >= paper.J * (1 - 1e-6)
+    B, theta, J_printed = _printed_design(certified)
+    assert J_printed == pytest.approx(J[0], rel=1e-5)
+    M = rotation(theta) @ B
+    assert cost_from(M, prepare(case.env, case.grid, case.T)) == pytest.approx(J[0], rel=1e-3)
+    assert _printed_design(best)[2] <= J[0]
+
+    def loop(values, N=20):
+        sets = [f"{k}={v!r}" for k, v in design_assignments(values).items()]
+        sets += [f"components.channel.T1={N // 2 * 1e-3!r}", f"components.channel.T2={(N - N // 2) * 1e-3!r}"]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return load_system(eye, sets)
+
+    stability = lines[lines.index(next(line for line in lines if line.startswith("stability on this loop"))):]
+    printed = {line.split(":")[0].strip(): float(re.search(r"rho = (\S+):", line).group(1)) for line in stability[1:4]}
+    paper_system = loop(design_values(paper.B, paper.theta))
+    rho = sampled_loop(paper_system).spectral_radius()
+    assert rho > 1 and printed["the paper's"] == pytest.approx(rho, abs=1e-7)
+    assert not certify(paper.M, sides(paper_system)).certified
+    assert "GROWS" in stability[2] and "refused by the sampled certificate" in stability[2]
+    for N in (1, 7, 20, 64, 200):
+        assert sampled_loop(loop(design_values(B, theta), N)).spectral_radius() < 1, N
+    assert "certified for every whole-step delay" in stability[1] and "certified for every" in stability[3]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["steps"] == 10000 and summary["channel_passive"]
 
