@@ -6,6 +6,7 @@ against serial, and the shipped configs' checks."""
 import json
 import re
 import shutil
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -13,12 +14,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from orchestrator.analysis.sampled import sampled_loop
 from orchestrator.checks import parse_checks, run_checks
 from orchestrator.checks.definition import is_study
 from orchestrator.cli import main
 from orchestrator.config import ConfigError, load_document
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.system import system_from_document
+from orchestrator.system import load_system, system_from_document
 
 DATA = Path(__file__).parent / "data"
 #: Everything from this line on is a shipped config's checks (removed to write the tests' own).
@@ -64,10 +66,15 @@ set = {toml_list(TABLE1)}
 """)
     results = by_name(run(tmp_path, path))
     assert results["stable"].status == "pass"
-    assert results["stable"].value == pytest.approx(0.9923, abs=5e-5)  # orchestrator.analysis.sampled
-    table1 = results["table1"]                                          # Table 1's M on the eye
-    assert table1.status == "fail" and table1.value == pytest.approx(1.3407, abs=5e-5)
-    assert "rho = 1.34065" in table1.message and "rho < 1" in table1.message
+    # orchestrator.analysis.sampled on the physical device: the config's [checks.stable] comment
+    assert results["stable"].value == pytest.approx(0.993247, abs=5e-6)
+    table1 = results["table1"]  # Table 1's M on the eye (the physical device): its sampled loop's
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rho = sampled_loop(load_system(CONFIGS_DIR / "eye_surgery.toml", TABLE1)).spectral_radius()
+    assert rho > 1.3  # (1.34065 on the idealised device)
+    assert table1.status == "fail" and table1.value == pytest.approx(rho, rel=1e-12)
+    assert f"rho = {rho:.6g}" in table1.message and "rho < 1" in table1.message
 
 
 def test_stable_over_delays_finds_where_direct_force_reflection_goes_unstable(tmp_path):
