@@ -372,7 +372,7 @@ def _what_would_pass(config, overrides, cls: str, settings, supply, prepared, ma
     trials += [(f"{hsi.key}.b_d = {float(hsi.value('b_d')) * f:g} N s/m (device damping x{f:g})",
                 [f"{hsi.key}.b_d={float(hsi.value('b_d')) * f!r}"]) for f in (2, 5, 10, 50)]
     trials += [(f"{hsi.key}.m_d = {float(hsi.value('m_d')) * f:g} kg (a handle {f:g}x as heavy: the held "
-                "force's shortage of passivity is about h / (2 m_d))",
+                "force's shortage of passivity shrinks with the mass it drives)",
                 [f"{hsi.key}.m_d={float(hsi.value('m_d')) * f!r}"]) for f in (2, 5, 10)]
     trials += [(f"{hsi.key}.velocity = \"filtered\", f_c = {fc:g} Hz (the velocity estimate low-passed)",
                 [f'{hsi.key}.velocity="filtered"', f"{hsi.key}.f_c={fc!r}"]) for fc in (50.0, 200.0)]
