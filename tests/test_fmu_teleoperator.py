@@ -7,7 +7,7 @@ import scipy.signal
 from orchestrator.validate import behaviour, fmi, references
 
 H = 1e-3
-PD = {"mode": "pd", "m_s": 0.5, "b_s": 1.5, "Kp": 4000.0, "Kd": 200.0}
+PD = {"mode": "pd", "scheme": "trapezoid", "m_s": 0.5, "b_s": 1.5, "Kp": 4000.0, "Kd": 200.0}
 
 
 def test_pd_trapezoid_against_scipy(fmu):
