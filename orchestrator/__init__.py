@@ -17,7 +17,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
    :mod:`.ssp`, :mod:`.system_fmu` (a system as one FMU), :mod:`.study`, :mod:`.checks` (a
    config's ``[checks]``, ``telecosim check``), :mod:`.experiment` (the Section 6 experiment),
    :mod:`.compare` (designs and baselines side by side, ``telecosim compare``), :mod:`.showcase`
-   (the demo's designs with their certificates and stability), :mod:`.stability_map` (each
+   (the demo's designs with their certificates and stability), :mod:`.verdict` (what the hand
+   feels against the environment, for any config: ``telecosim demo [CONFIG]``), :mod:`.stability_map` (each
    design's spectral radius over delay, rate and device mass, ``telecosim stability``).
 5. **commands**: :mod:`.cli` (``telecosim``).
 """
@@ -30,6 +31,6 @@ LAYERS = (
     ("build", "analysis", "optimize", "identify"),
     ("system", "plan", "master", "engine", "engines", "results", "simulate", "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "showcase",
-     "stability_map"),
+     "verdict", "stability_map"),
     ("cli", "__main__"),
 )

@@ -20,6 +20,7 @@ import numpy as np
 from .analysis.certificate import Certificate, CertificateError, NotLinear, certify, sides
 from .analysis.sampled import sampled_loop
 from .case import analysis_case
+from .config import ConfigError
 from .optimize import design_assignments, design_values
 from .optimize.sampled import SAMPLED_SETS, NoSampledDesign, sampled_optimum
 from .system import load_system
@@ -32,11 +33,12 @@ class Design:
     Attributes
     ----------
     role : str
-        ``"certified"`` (the design the demo runs), ``"paper"`` or ``"best"``.
+        ``"certified"`` (the design the demo runs), ``"paper"``, ``"best"`` or ``"config"`` (the
+        config's own, as written).
     label : str
         What it is, in words and numbers.
     values : dict
-        The scattering blocks' parameters that apply it.
+        The scattering blocks' parameters that apply it (none for the config's own).
     M : ndarray
     J : float
         Eq. (14) on ``[grid]``.
@@ -44,6 +46,8 @@ class Design:
         The sampled certificate (None when the loop cannot be cut).
     rho : float or None
         The sampled loop's spectral radius at the config's delay (None when not linear).
+    refused : str
+        Why the config cannot take the design (e.g. a TdpaChannel and a generalized ``M``), or "".
     """
 
     role: str
@@ -53,6 +57,7 @@ class Design:
     J: float
     certificate: Certificate | None
     rho: float | None
+    refused: str = ""
 
     @property
     def overrides(self) -> list:
@@ -67,6 +72,8 @@ class Design:
 
     def stability_text(self, h: float) -> str:
         """The spectral radius and what it means, in words."""
+        if self.refused:
+            return f"not applicable to this config: {self.refused}"
         if self.rho is None:
             return "not linear (no spectral radius)"
         tau = self.time_constant(h)
@@ -97,14 +104,27 @@ def _family_label(opt) -> str:
     return f"{what}: {_label_eq4(opt)}"
 
 
+def _own_label(system) -> str:
+    """The config's own design (its left scattering block), in words."""
+    left = system.components["scattering_l"]
+    if left.choice("mode") == "wave":
+        return f"standard wave variables, b = {left.value('b'):.4g} N s/m"
+    b = [left.value(k) for k in ("b11", "b12", "b21", "b22")]
+    return (f"generalized, B = [[{b[0]:.4g}, {b[1]:.4g}], [{b[2]:.4g}, {b[3]:.4g}]], "
+            f"theta = {math.degrees(left.value('theta')):.2f} deg")
+
+
 def designs(config, overrides=()) -> tuple:
     """The demo's designs for a config, and its prepared cost and system.
 
     Returns
     -------
     (list of Design, Prepared, System)
-        The first design is the one the demo runs (its best certified), the second the paper's.
+        The first design is the one the demo runs (its best certified), the second the paper's,
+        the last the config's own (as written, with the overrides).
     """
+    from .analysis.cost import cost_from
+    from .transparency import scattering_matrix_of
     from .config import load_document
 
     doc = load_document(config, overrides)
@@ -148,9 +168,12 @@ def designs(config, overrides=()) -> tuple:
             found.append(("best", f"sampled-certified, {top.cls} "
                           f"{'M (both rows free; the channel is not passive)' if top.cls == 'free' else 'B'}: "
                           f"{_label_eq4(top)}", top.values, top.M, top.J))
+    own = scattering_matrix_of(system)
+    found.append(("config", _own_label(system), {}, own, float(cost_from(own, prepared))))
     out = []
     for role, label, values, M, J in found:
         cert = certify(M, cut) if cut is not None else None
+        refused = ""
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -159,5 +182,7 @@ def designs(config, overrides=()) -> tuple:
             rho = loop.spectral_radius()
         except NotLinear:
             rho = None
-        out.append(Design(role, label, values, np.asarray(M, float), float(J), cert, rho))
+        except ConfigError as exc:  # the design, not the config, is what the loop cannot take
+            rho, refused = None, exc.message.rstrip(".")
+        out.append(Design(role, label, values, np.asarray(M, float), float(J), cert, rho, refused))
     return out, prepared, system

@@ -287,26 +287,30 @@ def test_a_config_without_compare_is_its_own_loop_and_a_tdpa_channel_is_refused(
         "wave", "none")
 
 
-def test_demo_prints_the_best_certified_design_beside_the_papers(fmus, tmp_path):
-    """telecosim demo: both designs and the config's, |Z_h| (co-simulated and eq. 7) and rel. err.
-    per multisine frequency, and J of each, which are the optimisers' (relative 1e-12): the
-    certified family's optimum is never worse than the paper's eq. (4) optimum."""
-    from orchestrator.optimize import certified_optimum, family_optimum
+def test_demo_prints_the_certified_design_beside_the_papers(fmus, tmp_path):
+    """telecosim demo (the eye, physical device): every design, |Z_h| (co-simulated and eq. 7) and
+    rel. err. per multisine frequency, and J of each: the paper's is the eq. (4) optimiser's and the
+    config's that of wave variables with b = 10 (relative 1e-4: printed to 4 digits)."""
+    from orchestrator.analysis.cost import cost
+    from orchestrator.optimize import certified_optimum
 
     result = CliRunner().invoke(main, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
     out = result.output
-    assert "best certified: certified family optimum at c = 0" in out
-    assert "the paper's:    eq. (4) optimum, symmetric/signed B" in out
+    assert "certified:        symmetric/signed B under the sampled certificate" in out
+    assert "the paper's:      eq. (4) optimum, symmetric/signed B" in out
     rows = [line.split() for line in out.splitlines() if line[:11].strip().replace(".", "").isdigit()]
-    assert len(rows) == 5 and all(len(row) == 10 for row in rows)
-    for row in rows:  # co-simulated |Z_h| equals eq. (7) for both co-simulated designs (0.1 %)
-        assert abs(float(row[2]) / float(row[3]) - 1) < 1e-3 and abs(float(row[5]) / float(row[6]) - 1) < 1e-3
+    assert len(rows) == 5 and all(len(row) == 14 for row in rows)
+    decays = ["decays" in line for line in out.splitlines() if "rho = " in line]
+    for row in rows:  # co-simulated |Z_h| equals eq. (7) for the designs whose loop decays (0.1 %)
+        for i in (i for i, ok in enumerate(decays) if ok):
+            assert abs(float(row[2 + 3 * i]) / float(row[3 + 3 * i]) - 1) < 1e-3
     case = case_of("eye")
-    best = family_optimum(case.env, case.T, "signed", 100.0, case.grid).J
     paper = certified_optimum(case.env, case.T, "symmetric", "signed", 100.0, case.grid).J
-    J = [float(x) for x in next(line for line in out.splitlines() if "J on [grid]" in line).split()[3:]]
-    assert J[0] == pytest.approx(best, rel=1e-5) and J[1] == pytest.approx(paper, rel=1e-5) and best <= paper
+    B, theta = wave_variables(10.0)
+    own = float(cost(rotation(theta) @ B, case.env, case.grid, case.T))
+    J = {line[:19].strip(): float(line.split()[-3]) for line in out.splitlines() if "%" in line and "e+" in line}
+    assert J["the paper's"] == pytest.approx(paper, rel=1e-4) and J["the config's"] == pytest.approx(own, rel=1e-4)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["steps"] == 10000 and summary["channel_passive"]
 

@@ -170,10 +170,10 @@ def test_dataframe_api(fmus):
 def test_demo_runs_the_eye_loop_and_reports_transparency(fmus, tmp_path):
     result = CliRunner().invoke(main, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
-    assert "eye-surgery loop" in result.output and "rel.err" in result.output
+    assert "eye_surgery.toml: 1000 Hz" in result.output and "rel.err" in result.output
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["steps"] == 10000 and summary["error"] is None and summary["channel_passive"]
     rows = [line.split() for line in result.output.splitlines() if line[:11].strip().replace(".", "").isdigit()]
     assert len(rows) == 5                       # the Human's five multisine frequencies
-    for row in rows:                            # co-simulated |Z_h| equals eq. (7) to 0.1 %
+    for row in rows:                            # co-simulated |Z_h| of the certified design equals eq. (7) to 0.1 %
         assert abs(float(row[2]) / float(row[3]) - 1) < 1e-3

@@ -93,84 +93,92 @@ def run(config, out, overrides, engine, no_plots, explain):
 
 
 @click.command("demo")
-@click.option("--out", "-o", type=click.Path(file_okay=False), default=str(DEMO_OUT), show_default=True)
+@click.argument("config", type=click.Path(dir_okay=False), required=False)
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help=f"Output directory (default: {DEMO_OUT} for the eye, out/demo_<config name> for CONFIG).")
+@overrides_option()
 @engine_option
 @user_errors
-def demo(out, engine):
-    """The eye-surgery loop (Section 6: 1 kHz, 10 ms each way): the certified design beside the paper's.
+def demo(config, out, overrides, engine):
+    """The verdict on a loop: what the hand feels against the environment, for CONFIG (a system
+    config; default the eye-surgery loop of Section 6, 1 kHz, 10 ms each way).
 
-    On the physical device (hsi.scheme = "zoh", the shipped default) "certified" is the sampled
-    certificate (docs/analysis.md section 9): the sampled-certified optimum of the config's
-    [optimize] class; the paper's eq. (4) optimum is shown with its fate on that device, and the
-    most transparent sampled-certified design of any set beside them. On the idealised device
-    (trapezoid) it is the certified family's optimum. Prints each design's certificate and the
-    sampled loop's spectral radius (decay or growth time); runs the certified design and writes the
-    results to OUT; co-simulates the paper's design too, and prints, at the
-    human's multisine frequencies, how close each displayed impedance is to the tissue's: Z_h
-    estimated from the co-simulation's f_m and xdot_m, and eq. (7); the config's own M (standard
-    wave variables, b = 10) from eq. (7); and the cost J of each on [grid].
+    Beside the config's own design: on the physical device (hsi.scheme = "zoh") the
+    sampled-certified optimum of the config's [optimize] class, the paper's eq. (4) optimum with
+    its fate there and the most transparent sampled-certified design of any set; on the idealised
+    device (trapezoid) the certified family's optimum and the paper's (docs/analysis.md section 9).
+    Prints for each the static stiffness felt K_h(0) in % of the environment's, J (eq. 14, summed
+    over the environment family) with two readable scales, the sampled loop's spectral radius
+    (decay or growth time) and the sampled certificate, and Z_h co-simulated and from eq. (7)
+    against Z_e at the human's multisine frequencies. Runs the certified design (else the most
+    transparent, else the config's) and writes its results and bode.png (every Z_h and Z_e) to OUT.
     """
-    import numpy as np
+    from ..config import ConfigError
+    from ..results import unwritable
+    from ..verdict import verdict
 
-    from ..analysis.cost import cost_from
-    from ..analysis.environment import make_environment
-    from ..analysis.impedance import displayed_impedance
-    from ..showcase import designs
-    from ..simulate import load, simulate
-    from ..transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
+    path = EYE_CONFIG if config is None else config
+    out = Path(out) if out else (DEMO_OUT if config is None else Path("out") / f"demo_{Path(config).stem}")
+    problem = unwritable(out)
+    if problem:  # before the work
+        raise ConfigError(f"cannot write the results: {problem}.", path, None, None,
+                          "remove or rename it, or give another --out directory.")
+    v = verdict(path, overrides, engine)
+    _print_verdict(v, Path(path).name)
+    run = v.recommended().run
+    if run is not None:
+        run.write(out, plots=True)
+        click.echo(f"co-simulated the {v.recommended().name} design:")
+        _report(run, out)
+    click.echo(f"wrote {v.bode(out / 'bode.png').name} (Z_h of every design, eq. 7 and co-simulated, "
+               f"against Z_e) to {out}")
 
-    found, prepared, base = designs(EYE_CONFIG)
-    roles = {d.role: d for d in found}
-    run_design = roles.get("certified") or roles.get("best") or roles["paper"]
-    paper = roles["paper"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        config_M = scattering_matrix_of(load(EYE_CONFIG))
-    config_J = float(cost_from(config_M, prepared))
-    hsi = next(c for c in base.components.values() if c.builtin == "HSI")
-    device = ("the haptic device as built: force held by the DAC over the step (hsi.scheme = \"zoh\")"
-              if hsi.choice("scheme") == "zoh" else
+
+def _print_verdict(v, name: str) -> None:
+    """The verdict (:class:`orchestrator.verdict.Verdict`) as tables."""
+    system = v.system
+    hsi = next((c for c in system.components.values() if c.builtin == "HSI"), None)
+    device = ("the haptic device as built (hsi.scheme = \"zoh\": force held by the DAC)"
+              if hsi is not None and hsi.choice("scheme") == "zoh" else
               "the idealised device (hsi.scheme = \"trapezoid\", implicit: no device has it)")
-    channel = base.components["channel"]
-    N = round((channel.value("T1") + channel.value("T2")) / base.step)
-    click.echo(f"eye-surgery loop ({1 / base.step:g} Hz, {channel.value('T1') * 1e3:g} ms each way), {device}")
-    names = {"certified": "certified:      ", "paper": "the paper's:    ", "best": "most transparent:"}
-    for d in found:
-        click.echo(f"  {names[d.role]} {d.label}")
-    click.echo(f"  config's M:      standard wave variables, b = 10 N s/m, J = {config_J:.6g}")
-    click.echo(f"stability on this loop, {N} steps round trip (the sampled loop's spectral radius rho, "
-               "drift modes set apart):")
-    for d in found:
-        click.echo(f"  {names[d.role]} {d.stability_text(base.step)}; {d.certificate_text()}")
-    result = _simulate_and_write(EYE_CONFIG, run_design.overrides, out, engine, True)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        paper_run = simulate(load(EYE_CONFIG, paper.overrides), engine=engine, build=False, progress=False)
-    system = result.system
-    env = system.components["environment"]
-    w = np.array(multisine_frequencies(system.components["human"]))
-    s = 1j * w
-    Ze = make_environment(env.builtin, env.values).response(s)[0]
-    T = system.components["channel"].value("T1") + system.components["channel"].value("T2")
-    settle = system.start + 0.5 * (system.stop - system.start)
-    columns = []
-    for run in (result, paper_run):  # eq. (7) for the M each run applied
-        columns.append((estimate_impedance(run.times, run["hsi.xdot_m"], run["scattering_l.f_m"], w, settle),
-                        displayed_impedance(scattering_matrix_of(run.system), Ze, s, T)))
-    Zh_config = displayed_impedance(config_M, Ze, s, T)
-    click.echo(f"displayed impedance Z_h vs the tissue's Z_e (co-simulation: least-squares fit of "
-               f"f_m and xdot_m over t >= {settle:g} s; eq. 7: the paper's formula):")
-    click.echo(f"                               {run_design.role + ' M':<33}the paper's M (eq. 4)"
-               "            config's M")
-    click.echo("  w [rad/s]  |Z_e| [N s/m]  |Z_h| cosim  |Z_h| eq.7  rel.err   |Z_h| cosim  |Z_h| eq.7"
-               "  rel.err   |Z_h| eq.7  rel.err")
-    for k, wk in enumerate(w):
-        rel = lambda Z: abs(Z[k] - Ze[k]) / abs(Ze[k])  # noqa: E731
-        (c1, m1), (c2, m2) = columns
-        click.echo(f"  {wk:9.3g}  {abs(Ze[k]):13.4g}  {abs(c1[k]):11.4g}  {abs(m1[k]):10.4g}  {rel(c1):7.3f}"
-                   f"   {abs(c2[k]):11.4g}  {abs(m2[k]):10.4g}  {rel(c2):7.3f}"
-                   f"   {abs(Zh_config[k]):10.4g}  {rel(Zh_config):7.3f}")
-    click.echo(f"  J on [grid]        {run_design.J:>33.6g}  {paper.J:>33.6g}  {config_J:>19.6g}")
-    click.echo(f"  rel.err = |Z_h - Z_e| / |Z_e| (0: perfectly transparent); the {run_design.role} M has "
-               f"J {run_design.J / paper.J - 1:+.2%} against the paper's, {run_design.J / config_J - 1:+.2%} against "
-               "the config's")
+    channel = system.components["channel"]
+    N = round(v.T / system.step)
+    click.echo(f"{name}: {1 / system.step:g} Hz, {channel.value('T1') * 1e3:g} ms + "
+               f"{channel.value('T2') * 1e3:g} ms ({N} steps round trip), {device}")
+    click.echo(f"environment: {v.environment}, static stiffness K_e(0) = {v.stiffness:.4g} N/m"
+               + (f"; J sums over the {v.members} members of [environment_family]" if v.members > 1 else ""))
+    width = max(len(f.name) for f in v.felt) + 1
+    click.echo("designs:")
+    for f in v.felt:
+        click.echo(f"  {f.name + ':':<{width}} {f.design.label}")
+    lo, hi = v.band
+    click.echo(f"what the hand feels (K_h(0): the stiffness felt at rest; J: eq. 14 on [grid], "
+               f"(N s/m)^2 rad/s{f', summed over {v.members} environments' if v.members > 1 else ''};"
+               f" sqrt(J/J_e): J against a hand that feels nothing (0 transparent, 1 nothing);"
+               f" RMS rel.err: |Z_h - Z_e|/|Z_e| over {lo:.3g}..{hi:.3g} rad/s, log-spaced):")
+    click.echo(f"  {'':<{width}} {'K_h(0) [N/m]':>12}  {'of K_e':>7}  {'J':>11}  {'sqrt(J/J_e)':>11}  {'RMS rel.err':>11}")
+    for f in v.felt:
+        share = v.share(f)
+        click.echo(f"  {f.name:<{width}} {f.stiffness:12.4g}  {'-' if share is None else f'{share:.1%}':>7}  "
+                   f"{f.design.J:11.4g}  {v.relative(f):11.3g}  {f.rms:11.3g}")
+    click.echo("stability (rho: the sampled loop's spectral radius at this delay, drift modes set apart: "
+               "< 1 decays, > 1 grows; the certificate covers every whole-step delay):")
+    for f in v.felt:
+        click.echo(f"  {f.name + ':':<{width}} {f.design.stability_text(system.step)}; {f.design.certificate_text()}")
+    cosim = v.settle is not None and any(f.Zh_cosim is not None for f in v.felt)
+    click.echo("Z_h against Z_e " + (f"at the human's multisine frequencies (cosim: least-squares fit of "
+                                     f"f_m and xdot_m over t >= {v.settle:g} s; eq.7: the paper's formula):"
+                                     if cosim else "(eq. 7; the human plays no multisine: no co-simulated "
+                                     "Z_h, set components.human.profile = \"multisine\" for it):"))
+    head = "".join(f"  {f.name[:28]:<28}" for f in v.felt)
+    click.echo(f"  {'':24}{head}")
+    cols = "".join(f"  {'|Z_h| cosim' if cosim else '':>11} {'eq.7':>8} {'rel.err':>7}" for _ in v.felt)
+    click.echo(f"  {'w [rad/s]':>9}  {'|Z_e| [N s/m]':>13}{cols}")
+    for k, wk in enumerate(v.w):
+        row = ""
+        for f in v.felt:
+            c = "-" if f.Zh_cosim is None else f"{abs(f.Zh_cosim[k]):.4g}"
+            row += (f"  {c if cosim else '':>11} {abs(f.Zh[k]):8.4g} "
+                    f"{abs(f.Zh[k] - v.Ze[k]) / abs(v.Ze[k]):7.3f}")
+        click.echo(f"  {wk:9.3g}  {abs(v.Ze[k]):13.4g}{row}")
+    click.echo("  rel.err = |Z_h - Z_e| / |Z_e| (eq. 7; 0: perfectly transparent)")
