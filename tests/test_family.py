@@ -343,9 +343,9 @@ def test_optimize_class_family_and_wave_apply(tmp_path, cls):
         table = applied["components"][name]
         if cls == "wave":
             assert table["mode"] == "wave" and table["b"] == data["b"]
-        else:
-            assert table["mode"] == "generalized" and table["theta"] == data["theta"]
-            assert [[table["b11"], table["b12"]], [table["b21"], table["b22"]]] == data["B"]
+        else:  # the optimum at c = 0 is standard wave variables: applied in that form (b = beta)
+            assert table["mode"] == "wave" and table["b"] == data["beta"]
+            assert data["beta"] == pytest.approx(data["B"][0][0] / data["B"][1][1], rel=1e-12)
     if cls == "family":
         assert {"c", "location", "curve", "J_at_delta_e", "J_at_zero", "design_supply"} <= set(data)
         assert data["location"] == "zero" and data["J_at_delta_e"] == pytest.approx(733.885, abs=1e-3)
@@ -379,7 +379,8 @@ def test_applied_family_member_runs_and_displays_eq8(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sim = simulate(tmp_path / "section5_optimized.toml", engine="python")
-    np.testing.assert_allclose(scattering_matrix_of(sim.system), best.M, rtol=1e-12)
+    applied = scattering_matrix_of(sim.system)  # written as wave variables (c = 0): M up to its scale
+    np.testing.assert_allclose(applied / applied[0, 0], best.M / best.M[0, 0], rtol=1e-12)
     w = np.array(multisine_frequencies(sim.system.components["human"]))
     Zh = estimate_impedance(sim.times, sim["hsi.xdot_m"], sim["scattering_l.f_m"], w, 3.0)
     h = 0.001

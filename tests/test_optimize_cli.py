@@ -123,3 +123,29 @@ def test_applied_copy_keeps_relative_fmu_paths_working(fmus, tmp_path):
     assert result.exit_code == 0, result.output
     copy = load_system(tmp_path / "out" / "deep" / "section5_optimized.toml")
     assert copy.components["human"].path.resolve() == (tmp_path / "models" / "MyHuman.fmu").resolve()
+
+
+def test_family_at_c0_is_applied_as_wave_variables_and_each_class_keeps_its_file(tmp_path):
+    """Section 5 at 25 ms each way: the certified family's optimum lies at c = 0, standard wave
+    variables; --apply writes mode = "wave" with b = beta = B11 / B22 (eq. 4 at c = 0 scales the
+    wave B) and no b11..theta; the written config's J is the family's (relative 1e-9: the same
+    M up to the scale J ignores). A second class into the same folder keeps optimum_family.json."""
+    delay = ["--set", "components.channel.T1=0.025", "--set", "components.channel.T2=0.025"]
+    result = run("optimize", SECTION5, "--out", str(tmp_path), "--class", "family", "--apply", *delay)
+    assert result.exit_code == 0, result.output
+    family = json.loads((tmp_path / "optimum_family.json").read_text())
+    assert family["c"] == 0.0 and f"b = {family['beta']:.6g} N s/m" in result.output
+    B = np.array(family["B"])
+    assert family["beta"] == pytest.approx(B[0, 0] / B[1, 1], rel=1e-12)
+    applied = tomllib.loads((tmp_path / "section5_optimized.toml").read_text())
+    for name in ("scattering_l", "scattering_r"):
+        table = applied["components"][name]
+        assert table["mode"] == "wave" and table["b"] == pytest.approx(family["beta"], rel=1e-15)
+        assert not {"b11", "b12", "b21", "b22", "theta"} & set(table)
+    again = run("analyze", str(tmp_path / "section5_optimized.toml"), "--out", str(tmp_path / "a"))
+    assert again.exit_code == 0, again.output
+    assert json.loads((tmp_path / "a" / "analysis.json").read_text())["J"] == pytest.approx(family["J"], rel=1e-9)
+    wave = run("optimize", SECTION5, "--out", str(tmp_path), "--class", "wave", *delay)
+    assert wave.exit_code == 0, wave.output
+    assert json.loads((tmp_path / "optimum_family.json").read_text()) == family
+    assert json.loads((tmp_path / "optimum.json").read_text()) == json.loads((tmp_path / "optimum_wave.json").read_text())

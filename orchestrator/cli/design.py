@@ -187,10 +187,13 @@ def analyze(config, out, overrides):
 @out_option()
 @overrides_option()
 @click.option("--apply", "apply_", is_flag=True, help="Also write a copy of the config with the optimised B and theta "
-              "(--class wave: mode = \"wave\" and b).")
+              "(wave variables, --class wave or the family at c = 0: mode = \"wave\" and b; the keys the "
+              "mode ignores removed).")
 @user_errors
 def optimize(config, cls, certify, margin, bounds, seed, out, overrides, apply_):
-    """Minimise J over B (certified 1-D search + the paper's particle swarm); write optimum.json and a Bode plot.
+    """Minimise J over B (certified 1-D search + the paper's particle swarm); write
+    optimum_<class>.json (optimum_<class>_sampled.json under --certify sampled; optimum.json: a copy
+    of the latest) and a Bode plot.
 
     --class family: over the certified family (eq. 4 with delta' = c, 0 <= c <= delta_e), with the
     curve J*(c) (optimum_family.png); --class wave: the wave impedance b. Neither runs the swarm.
@@ -237,12 +240,12 @@ def optimize(config, cls, certify, margin, bounds, seed, out, overrides, apply_)
               "swarm": {**found.to_dict(), "seed": settings["seed"], "swarm": settings["swarm"],
                         "iterations": settings["iterations"], "restarts": settings["restarts"],
                         "gap": gap, "certified": bool(gap <= 1e-3)}}
-    _write_json(out_dir / "optimum.json", result)
+    written = _write_optimum(out_dir, best.cls, result)
     lo, hi = case.grid.band()
     bode(out_dir / "optimum_bode.png", best.M, case.env, case.T, lo, hi,
          title=f"{Path(config).name}: optimal {best.cls}/{best.bounds} B, J = {best.J:.4g}")
     message = (f"{best.cls}/{best.bounds}: J = {best.J:.6g} (swarm {found.J:.6g}), theta = {best.theta_deg:.4f} deg"
-               f" -> {out_dir / 'optimum.json'}")
+               f" -> {written}")
     if apply_:
         target = out_dir / f"{Path(config).stem}_optimized.toml"
         apply_design(Path(config), overrides, best.B, best.theta, target)
@@ -250,11 +253,22 @@ def optimize(config, cls, certify, margin, bounds, seed, out, overrides, apply_)
     click.echo(message)
 
 
+def _write_optimum(out_dir: Path, name: str, result: dict) -> Path:
+    """``optimum_<name>.json`` (one per class and certificate, so that optimisations into one
+    folder keep each other's) and ``optimum.json``, a copy of the latest; returns the first."""
+    path = out_dir / f"optimum_{name}.json"
+    _write_json(path, result)
+    _write_json(out_dir / "optimum.json", result)
+    return path
+
+
 def apply_design(config: Path, overrides, B, theta: float, target: Path, values: dict | None = None) -> Path:
     """Copy ``config`` (with its ``--set`` overrides) to ``target`` with ``B`` and ``theta`` (rad) in both
     scattering blocks (``mode = "generalized"``), keeping the file's comments and layout; ``.fmu``
     paths relative to ``config`` are rewritten relative to ``target``'s folder. ``values``, when
-    given, are the block parameters to set instead (e.g. ``{"mode": "wave", "b": b}``)."""
+    given, are the block parameters to set instead (e.g. ``{"mode": "wave", "b": b}``). The
+    parameters the written mode ignores (``MODE_PARAMETERS``: ``b`` in generalized mode,
+    ``b11`` .. ``theta`` in wave mode) are removed from both blocks."""
     import tomlkit
 
     doc = tomlkit.parse(config.read_text(encoding="utf-8"))
@@ -264,14 +278,18 @@ def apply_design(config: Path, overrides, B, theta: float, target: Path, values:
         if isinstance(fmu, str) and fmu.endswith(".fmu") and not Path(fmu).is_absolute() \
                 and (config.parent / fmu).is_file():
             table["fmu"] = os.path.relpath((config.parent / fmu).resolve(), target.parent.resolve())
-    from ..optimize import design_values
+    from ..optimize import MODE_PARAMETERS, design_values
 
     values = design_values(B, theta) if values is None else values
+    ignored = [key for mode, keys in MODE_PARAMETERS.items() if mode != values["mode"] for key in keys]
     for name in ("scattering_l", "scattering_r"):
         table = doc.get("components", {}).get(name)
         if table is None:
             raise ConfigError(f"has no [components.{name}] to apply the optimum to.", config,
                               f"components.{name}", None, f"add a [components.{name}] table.")
+        for key in ignored:
+            if key in table:
+                del table[key]
         for key, value in values.items():
             item = tomlkit.item(value)
             item.comment("set by telecosim optimize --apply")
@@ -320,7 +338,7 @@ def _optimize_design(config, doc, case, settings, indices, out_dir: Path, overri
                             "delta_e_lmi": lmi.delta, "eps_e_lmi": lmi.eps, "delta_l": left_idx.delta,
                             "eps_l": left_idx.eps},
               "swarm": None}
-    _write_json(out_dir / "optimum.json", result)
+    written = _write_optimum(out_dir, settings["class"], result)
     lo, hi = case.grid.band()
     bode(out_dir / "optimum_bode.png", best.M, case.env, case.T, lo, hi,
          title=f"{name}: optimal {label}, J = {best.J:.4g}")
@@ -337,17 +355,20 @@ def _optimize_design(config, doc, case, settings, indices, out_dir: Path, overri
                               else "interior")}
         message = (f"{label}: J = {best.J:.6g} at c = {best.c:.6g} ({where[best.location]}), "
                    f"theta = {best.theta_deg:.4f} deg; J at c = delta_e {best.curve[-1].J:.6g}, "
-                   f"at c = 0 {best.curve[0].J:.6g} -> {out_dir / 'optimum.json'}")
+                   f"at c = 0 {best.curve[0].J:.6g} -> {written}")
         click.echo(message)
+        if best.c == 0 and best.beta:
+            click.echo(f"  at c = 0 the family's member is standard wave variables, b = {best.beta:.6g} N s/m")
         click.echo(f"  B = {np.round(best.B, 6).tolist()}, M = {np.round(best.M, 6).tolist()}")
         for p in best.curve:
             click.echo(f"  c = {p.c:<12.6g} J*(c) = {p.J:.8g}")
     else:
         click.echo(f"{label}: J = {best.J:.6g}, b = {best.b:.6g} N s/m (theta = 45 deg, B = diag(sqrt b, 1/sqrt b))"
-                   f" -> {out_dir / 'optimum.json'}")
+                   f" -> {written}")
     if apply_:
         target = out_dir / f"{Path(config).stem}_optimized.toml"
-        values = {"mode": "wave", "b": float(best.b)} if settings["class"] == "wave" else None
+        b = best.b if settings["class"] == "wave" else (best.beta if best.c == 0 else None)
+        values = {"mode": "wave", "b": float(b)} if b else None  # the natural form of wave variables
         apply_design(Path(config), overrides, best.B, best.theta, target, values=values)
         click.echo(f"config with the optimum: {target}")
 
@@ -414,11 +435,11 @@ def _optimize_sampled(config, doc, system, settings, env_idx, prepared, out_dir:
     c = best.certificate
     result = {"config": str(config), **best.to_dict(), "margin_required": margin, "h": cut.h,
               "delay_steps": cut.delay_steps, "supply": list(supply)}
-    _write_json(out_dir / "optimum.json", result)
+    written = _write_optimum(out_dir, f"{cls}_sampled", result)
     extra = f", b = {best.parameters['b']:.6g} N s/m" if cls == "wave" else ""
     click.echo(f"{cls} (sampled certificate): J = {best.J:.6g}{extra}, theta = {np.degrees(best.theta):.4f} deg; "
                f"certified for every whole-step delay at {1 / cut.h:g} Hz, margin {c.margin:.4g} "
-               f"(tightest at {c.frequency / (2 * np.pi):.4g} Hz, |L| = {c.gain:.6f}) -> {out_dir / 'optimum.json'}")
+               f"(tightest at {c.frequency / (2 * np.pi):.4g} Hz, |L| = {c.gain:.6f}) -> {written}")
     click.echo(f"  M = {np.round(best.M, 6).tolist()}, B = {np.round(best.B, 6).tolist()}")
     if apply_:
         target = out_dir / f"{Path(config).stem}_optimized.toml"

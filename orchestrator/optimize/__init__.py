@@ -37,12 +37,12 @@ Modules: :mod:`.classes` (the class optima), :mod:`.family` (the family and wave
 ``ifofp_indices``...).
 """
 
-from .classes import (Optimum, box, certified_optimum, design_assignments, design_overrides,
-                      design_values, swarm_optimum)
+from .classes import (MODE_PARAMETERS, Optimum, box, certified_optimum, design_assignments,
+                      design_overrides, design_values, swarm_optimum)
 from .family import FamilyOptimum, WaveOptimum, family_curve, family_optimum, wave_optimum
 from .structure import BOUNDS, CLASSES, DESIGNS
 
-__all__ = ["Optimum", "certified_optimum", "swarm_optimum", "design_values", "design_assignments",
+__all__ = ["MODE_PARAMETERS", "Optimum", "certified_optimum", "swarm_optimum", "design_values", "design_assignments",
            "design_overrides",
            "box", "CLASSES", "BOUNDS", "DESIGNS", "FamilyOptimum", "WaveOptimum", "family_curve",
            "family_optimum", "wave_optimum"]
