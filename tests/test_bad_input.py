@@ -98,3 +98,100 @@ def test_every_config_error_has_a_fix_and_names_its_source():
         if isinstance(call.func, ast.Attribute) and len(call.args) < 3 and not call.keywords:
             missing.append(f"{where}: .error(...) without a fix")
     assert not missing, "\n".join(missing)
+
+
+def _study(tmp_path, plot: str) -> Path:
+    """A two-point study of the msd config with one ``[[plot]]`` (``plot``: its keys)."""
+    path = tmp_path / "study.toml"
+    path.write_text(f'[study]\nbase = "{MSD.as_posix()}"\n[[parameter]]\nname = "k"\n'
+                    'path = "components.environment.k"\nvalues = [1000.0, 2000.0]\n'
+                    f'[task]\nkind = "evaluate_cost"\n[[plot]]\n{plot}\n')
+    return path
+
+
+@pytest.mark.parametrize("plot, key", [
+    ('kind = "line"\nx = "k"\ny = "@pd.io.common.os.system(\'touch {marker}\')"', "plot[0].y"),
+    ('kind = "line"\nx = "k"\ny = ["J", "__import__(\'os\').system(\'touch {marker}\')"]', "plot[0].y"),
+    ('x = "k"\ny = "k"\nvalue = "J.__class__.__mro__"', "plot[0].value"),
+    ('kind = "line"\nx = "k"\ny = "J"\nwhere = "@pd.io.common.os.system(\'touch {marker}\') == 0"',
+     "plot[0].where"),
+    ('kind = "line"\nx = "k"\ny = "J"\nwhere = "k == k.__class__"', "plot[0].where"),
+    ('kind = "line"\nx = "k"\ny = "(lambda: 1)()"', "plot[0].y"),
+])
+def test_a_plot_expression_is_data_refused_when_the_study_is_read(tmp_path, plot, key):
+    """``y``/``value`` went to DataFrame.eval and ``where`` to DataFrame.query: ``@pd.io.common.
+    os.system(...)`` ran a shell command. Now anything but columns, numbers, operators and a few
+    functions is a one-line error at the plot's key, before any point is computed."""
+    marker = tmp_path / "ran"
+    study = _study(tmp_path, plot.replace("{marker}", marker.as_posix()))
+    assert_clean(invoke("study", study, "--out", tmp_path / "out", "--workers", "1"), f"[{key}]")
+    assert not marker.exists() and not (tmp_path / "out" / "results.sqlite").exists()
+
+
+def test_run_replaces_no_results_it_did_not_write(fmus, tmp_path):
+    """`run --out DIR` overwrote a results.csv/summary.json the user had there in silence.
+    Now it refuses before the run (naming the file and --force); its own files (vouched for by
+    the marker it writes, and unchanged since) it replaces, and --force replaces anything."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text('{"mine": true}\n')
+    line = assert_clean(invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.01"),
+                        "summary.json", "--force")
+    assert "steps of" not in line and (out / "summary.json").read_text() == '{"mine": true}\n'
+    assert not (out / "results.csv").exists()
+    result = invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.01", "--force")
+    assert result.exit_code == 0, result.output
+    assert invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.02").exit_code == 0  # its own
+    (out / "results.csv").write_text("time,x\n0,1\n")   # edited by the user since
+    assert_clean(invoke("run", MSD, "--out", out, "--set", "simulation.stop=0.01"), "results.csv")
+    assert (out / "results.csv").read_text() == "time,x\n0,1\n"
+
+
+@pytest.mark.parametrize("text", [
+    "x = " + "[" * 100_000 + "]" * 100_000 + "\n",
+    "x = " + "{a = " * 100_000 + "1" + "}" * 100_000 + "\n",
+    "x = " + "[" * 150 + "]" * 150 + "\n",      # parses, but deeper than a config is
+])
+@pytest.mark.parametrize("command", ["run", "study", "check"])
+def test_a_toml_nested_too_deep_is_a_clean_error(tmp_path, text, command):
+    """A TOML nested 100,000 deep ended in a RecursionError traceback (tomllib, then deepcopy)."""
+    path = tmp_path / "deep.toml"
+    path.write_text(text)
+    result = invoke(command, path, "--out", tmp_path / "out")
+    if command == "check":  # the config's error is reported for it, in the table
+        assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+        assert "CONFIG ERROR" in result.output and "nested" in result.output
+        return
+    assert_clean(result, str(path), "nested")
+
+
+def test_an_override_nested_too_deep_is_a_clean_error(tmp_path):
+    result = invoke("run", MSD, "--out", tmp_path, "--set", "simulation.stop=" + "[" * 100_000)
+    assert_clean(result, "--set", "nested")
+
+
+@pytest.mark.parametrize("command, suffix", [("export-ssp", ".ssp"), ("export-fmu", ".fmu")])
+def test_an_export_replaces_no_file_it_did_not_write(fmus, tmp_path, monkeypatch, command, suffix):
+    """`export-ssp CONFIG` / `export-fmu CONFIG` without -o wrote CONFIG.ssp / CONFIG.fmu here,
+    replacing a file of that name whatever it was. Now only an export of telecosim (its
+    annotation, its system plan) is replaced without --force."""
+    monkeypatch.chdir(tmp_path)
+    mine = Path("msd" + suffix)
+    mine.write_bytes(b"my own archive")
+    result = invoke(command, MSD)
+    assert_clean(result, str(mine), "--force")
+    assert mine.read_bytes() == b"my own archive"
+    assert invoke(command, MSD, "--force").exit_code == 0
+    assert invoke(command, MSD).exit_code == 0            # its own export: replaced
+
+
+@pytest.mark.parametrize("command, suffix", [("export-ssp", ".ssp"), ("export-fmu", ".fmu")])
+def test_an_export_does_not_write_through_a_planted_link(fmus, tmp_path, command, suffix):
+    """The export writes TARGET.part, then renames it: a symbolic link planted at TARGET.part
+    had the archive written into its target."""
+    victim = tmp_path / "precious.txt"
+    victim.write_text("keep me\n")
+    target = tmp_path / ("x" + suffix)
+    (tmp_path / ("x" + suffix + ".part")).symlink_to(victim)
+    assert invoke(command, MSD, "-o", target).exit_code == 0
+    assert victim.read_text() == "keep me\n" and target.is_file() and not target.is_symlink()

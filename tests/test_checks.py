@@ -6,6 +6,7 @@ against serial, and the shipped configs' checks."""
 import json
 import re
 import shutil
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -13,12 +14,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from orchestrator.analysis.sampled import sampled_loop
 from orchestrator.checks import parse_checks, run_checks
 from orchestrator.checks.definition import is_study
 from orchestrator.cli import main
 from orchestrator.config import ConfigError, load_document
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.system import system_from_document
+from orchestrator.system import load_system, system_from_document
 
 DATA = Path(__file__).parent / "data"
 #: Everything from this line on is a shipped config's checks (removed to write the tests' own).
@@ -64,10 +66,15 @@ set = {toml_list(TABLE1)}
 """)
     results = by_name(run(tmp_path, path))
     assert results["stable"].status == "pass"
-    assert results["stable"].value == pytest.approx(0.9923, abs=5e-5)  # orchestrator.analysis.sampled
-    table1 = results["table1"]                                          # Table 1's M on the eye
-    assert table1.status == "fail" and table1.value == pytest.approx(1.3407, abs=5e-5)
-    assert "rho = 1.34065" in table1.message and "rho < 1" in table1.message
+    # orchestrator.analysis.sampled on the physical device: the config's [checks.stable] comment
+    assert results["stable"].value == pytest.approx(0.993247, abs=5e-6)
+    table1 = results["table1"]  # Table 1's M on the eye (the physical device): its sampled loop's
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rho = sampled_loop(load_system(CONFIGS_DIR / "eye_surgery.toml", TABLE1)).spectral_radius()
+    assert rho > 1.3  # (1.34065 on the idealised device)
+    assert table1.status == "fail" and table1.value == pytest.approx(rho, rel=1e-12)
+    assert f"rho = {rho:.6g}" in table1.message and "rho < 1" in table1.message
 
 
 def test_stable_over_delays_finds_where_direct_force_reflection_goes_unstable(tmp_path):
@@ -462,3 +469,28 @@ def test_the_ci_jobs_of_the_doc_are_the_shipped_files_and_run_the_checks():
         assert "pip install" in commands and "telecosim build" in commands
         assert "telecosim check $CONFIGS" in commands and "--junit reports/telecosim-checks.xml" in commands
     assert "telecosim check configs/" in (root / ".ci" / "run").read_text()
+
+
+@pytest.mark.parametrize("file, words", [
+    ("../outside.csv", "leaves the folder"),
+    ("{tmp}/elsewhere/abs.csv", "is an absolute path"),
+    ("golden/notes.csv", "not a golden reference"),
+])
+def test_update_golden_replaces_only_golden_references_inside_the_config_folder(tmp_path, file, words):
+    """`check --update-golden` wrote any file a golden check named, `../` or absolute, even one
+    that was no reference (a user's notes.csv). Now such a check is a config error, nothing
+    written; --force (force=True) writes it."""
+    (tmp_path / "cfg").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    target = (tmp_path / "cfg" / file.replace("{tmp}", str(tmp_path))).resolve()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if "notes" in file:
+        target.write_text("my,own\n1,2\n")
+    path = config(tmp_path / "cfg", "section5.toml",
+                  GOLDEN.format(name="x").replace('"golden/x"', f'"{file.replace("{tmp}", str(tmp_path))}"'))
+    report = run(tmp_path, path, update_golden=True)
+    assert report.configs[0].error is not None and words in report.configs[0].error
+    assert "--force" in report.configs[0].error
+    assert (target.read_text() == "my,own\n1,2\n") if "notes" in file else not target.exists()
+    assert by_name(run(tmp_path, path, update_golden=True, force=True))["golden"].status == "pass"
+    assert target.read_text().startswith("# telecosim-golden ")

@@ -38,6 +38,6 @@ def test_own_loop_page_runs(fmus, tmp_path, monkeypatch):
         assert (tmp_path / name).is_file(), name
     assert 'mode = "generalized"' in (tmp_path / "out/lab/lab_optimized.toml").read_text()
     # the figures the page quotes (printed to 0.1 % and 4 digits; the page's text, not recomputed)
-    felt = {line[:19].strip(): line.split() for line in outputs["demo"].splitlines() if "%" in line and "e+" in line}
+    felt = {line[:19].strip(): line.split() for line in outputs["demo"].splitlines() if line.startswith("  ") and "%" in line}
     assert felt["the config's"][3] == "7.4%" and felt["most transparent"][3] == "50.8%"
     assert "rho = 1.0016" in outputs["demo"] and "rho = 0.9920" in outputs["demo"]

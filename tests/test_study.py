@@ -231,6 +231,13 @@ def test_heat_map_file_covers_the_grid(tmp_path):
      '[task]\nkind = "python"\n', r"\[parameter\[0\]\] parameter 'k': needs `path`"),
     ('[study]\nbase = "base.toml"\nbase_set = ["stop"]\n[[parameter]]\nname = "k"\npath = "a.b"\n'
      'values = [1]\n[task]\nkind = "python"\n', r"\[study.base_set\] override 'stop' has no '='"),
+    # its default output directory is out/studies/NAME: a name may not climb out of it
+    ('[study]\nname = "../../N"\nbase = "base.toml"\n[[parameter]]\nname = "k"\n'
+     'path = "components.environment.k"\nvalues = [1]\n[task]\nkind = "python"\n',
+     r"\[study.name\] .*'../../N' leaves the folder"),
+    ('[study]\nname = "/tmp/N"\nbase = "base.toml"\n[[parameter]]\nname = "k"\n'
+     'path = "components.environment.k"\nvalues = [1]\n[task]\nkind = "python"\n',
+     r"\[study.name\] .*is an absolute path"),
 ])
 def test_study_config_errors_name_the_problem(tmp_path, text, message):
     (tmp_path / "base.toml").write_text(BASE)
@@ -256,11 +263,12 @@ def test_unknown_task_is_a_config_error(tmp_path):
     ('x = "b"\ny = "k"\nvalue = "y"\nfile = 5', r"\[plot\[1\]\.file\] .*file must be a relative file name"),
     ('kind = "line"\nx = "b"\ny = ["y", "ratio"]\nlabels = ["y"]', "1 labels for 2 lines"),
     ('kind = "line"\nx = "b"\ny = 3', "y must be a string or a list of strings"),
+    ('x = "b"\ny = "k"\nvalue = "y"\nfile = "../x/y.png"', r"\[plot\[1\]\.file\] .*'../x/y.png' leaves the folder"),
+    ('x = "b"\ny = "k"\nvalue = "y"\nfile = "a/../../y.png"', r"\[plot\[1\]\.file\] .*leaves the folder"),
 ])
 def test_plot_mistakes_are_told_before_computing(tmp_path, plot, message):
-    study = load_study(write_study(tmp_path, n=2, extra=f"[[plot]]\n{plot}\n"))
-    with pytest.raises(ConfigError, match=message):
-        run_study(study, tmp_path / "out", processes=False, progress=False)
+    with pytest.raises(ConfigError, match=message):  # when the study is read
+        load_study(write_study(tmp_path, n=2, extra=f"[[plot]]\n{plot}\n"))
     assert not (tmp_path / "out" / "results.sqlite").exists()   # nothing was computed
 
 
@@ -374,3 +382,88 @@ name = "design"
     with pytest.raises(ConfigError) as info:
         load_study(path)
     assert info.value.key == "parameter[2].choices.ghostly" and "[components.ghost] has no fmu" in info.value.message
+
+
+def test_plot_expressions_compute_what_pandas_computes():
+    """The expressions of the shipped studies (and the other allowed forms) give, row by row,
+    what pandas.eval/query give for the same text (trusted here, never in the package): equal
+    masks, values to 1e-12 relative (the same float operations, numpy's functions)."""
+    import pandas as pd
+
+    from orchestrator.study.expressions import evaluate, parse
+
+    rng = np.random.default_rng(3)
+    n = 40
+    frame = pd.DataFrame({"J_diagonal_nonneg": rng.uniform(1, 10, n), "J_symmetric_nonneg": rng.uniform(1, 10, n),
+                          "loss": rng.choice([0.0, 0.1], n), "net_seed": rng.choice([1, 3], n),
+                          "design": rng.choice(["wave", "direct", "tdpa_direct"], n)})
+    values = ["J_diagonal_nonneg - J_symmetric_nonneg", "J_diagonal_nonneg / J_symmetric_nonneg",
+              "log10(J_diagonal_nonneg) ** 2 - sqrt(abs(-J_symmetric_nonneg)) % 3",
+              "arctan2(J_diagonal_nonneg, 2) * -1.5e-3", "2"]
+    conditions = ["design == 'wave' and net_seed == 3",
+                  "loss == 0 and net_seed == 3 and (design == 'direct' or design == 'tdpa_direct')",
+                  "not (J_diagonal_nonneg > 5) or 1 < J_symmetric_nonneg <= 4",
+                  "design in ['wave', 'direct'] and design not in ['direct']"]
+    for text in values:
+        expected = np.broadcast_to(np.asarray(frame.eval(text), float), (n,))
+        np.testing.assert_allclose(evaluate(parse(text), frame, n), expected, rtol=1e-12)
+    for text in conditions:
+        expected = frame.index.isin(frame.query(text).index)
+        assert (evaluate(parse(text), frame, n) == expected).all(), text
+
+
+def test_the_lock_file_does_not_follow_a_symlink(tmp_path):
+    """OUT/results.sqlite.lock was opened with "a+" and truncated: a symlink planted there
+    emptied its target. Now it is refused (O_NOFOLLOW), the target untouched, nothing computed."""
+    study = load_study(write_study(tmp_path, n=2))
+    victim = tmp_path / "precious.txt"
+    victim.write_text("keep me\n")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "results.sqlite.lock").symlink_to(victim)
+    with pytest.raises(ConfigError, match=r"results\.sqlite\.lock is a symbolic link"):
+        run_study(study, tmp_path / "out", processes=False, progress=False, plots=False)
+    assert victim.read_text() == "keep me\n"
+    assert not (tmp_path / "out" / "results.sqlite").exists()
+
+
+@pytest.mark.parametrize("resume", [False, True])
+def test_an_empty_store_left_by_a_kill_is_a_new_store(tmp_path, resume):
+    """A study killed right after it created results.sqlite (before the schema) left 0 bytes:
+    the rerun said "add --resume", --resume "not a telecosim study store". An empty file holds
+    no point: the study starts afresh either way (and creates its store atomically now)."""
+    study = load_study(write_study(tmp_path, n=2))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "results.sqlite").write_bytes(b"")
+    run = run_study(study, tmp_path / "out", processes=False, progress=False, plots=False,
+                    resume=resume)
+    assert run.computed == 4 and run.counts == {"ok": 4}
+
+
+def test_a_store_is_created_whole_or_not_at_all(tmp_path, monkeypatch):
+    """The store appears under its name only with its schema and meta (a link of a finished
+    temporary file): a failure while writing the meta leaves no results.sqlite behind."""
+    import orchestrator.study.store as store_module
+
+    study = load_study(write_study(tmp_path, n=2))
+    monkeypatch.setattr(store_module, "canonical_json", lambda data: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        store_module.Store.create(tmp_path / "results.sqlite", study)
+    assert list(tmp_path.glob("results.sqlite*")) == []
+
+
+def test_a_damaged_store_on_resume_is_a_config_error(tmp_path):
+    """A store whose pages were overwritten in the middle ended --resume in a traceback
+    ("database disk image is malformed"); now one line naming the store and what to do."""
+    import sqlite3
+
+    study = load_study(write_study(tmp_path, n=12))
+    run_study(study, tmp_path / "out", processes=False, progress=False, plots=False)
+    path = tmp_path / "out" / "results.sqlite"
+    with sqlite3.connect(path) as db:
+        root = dict(db.execute("SELECT name, rootpage FROM sqlite_master"))["meta"]
+        size = db.execute("PRAGMA page_size").fetchone()[0]
+    data = bytearray(path.read_bytes())
+    data[size * (root - 1):size * (root - 1) + 12] = b"\xff" * 12  # the meta table's b-tree page
+    path.write_bytes(bytes(data))
+    with pytest.raises(ConfigError, match=r"results\.sqlite is damaged.*Fix: .*another --out"):
+        run_study(study, tmp_path / "out", processes=False, progress=False, plots=False, resume=True)
