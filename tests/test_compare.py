@@ -311,19 +311,22 @@ def test_demo_prints_the_best_certified_design_beside_the_papers(fmus, tmp_path)
     result = CliRunner().invoke(main, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
     lines = result.output.splitlines()
-    assert 'the haptic device as built: force held by the DAC over the step (hsi.scheme = "zoh")' in lines[0]
+    assert 'the haptic device as built (hsi.scheme = "zoh": force held by the DAC)' in lines[0]
     certified = next(line for line in lines
-                     if line.startswith("  certified:       symmetric/signed B under the sampled certificate"))
-    assert any(line.startswith("  the paper's:     eq. (4) optimum, symmetric/signed B") for line in lines)
+                     if line.startswith("  certified:        symmetric/signed B under the sampled certificate"))
+    assert any(line.startswith("  the paper's:      eq. (4) optimum, symmetric/signed B") for line in lines)
     best = next(line for line in lines if line.startswith("  most transparent: sampled-certified"))
     rows = [line.split() for line in lines if line[:11].strip().replace(".", "").isdigit()]
-    assert len(rows) == 5 and all(len(row) == 10 for row in rows)
-    for row in rows:  # co-simulated |Z_h| equals eq. (7) for both co-simulated designs (0.1 %)
-        assert abs(float(row[2]) / float(row[3]) - 1) < 1e-3 and abs(float(row[5]) / float(row[6]) - 1) < 1e-3
+    assert len(rows) == 5 and all(len(row) == 14 for row in rows)  # w, |Z_e|, 4 designs x 3
+    decays = ["decays" in line for line in lines if "rho = " in line]
+    for row in rows:  # co-simulated |Z_h| equals eq. (7) for the designs whose loop decays (0.1 %)
+        for i in (i for i, ok in enumerate(decays) if ok):
+            assert abs(float(row[2 + 3 * i]) / float(row[3 + 3 * i]) - 1) < 1e-3
     eye = LOOPS["eye"]
     case = case_of("eye")
     paper = certified_optimum(case.env, case.T, "symmetric", "signed", 100.0, case.grid)
-    J = [float(x) for x in next(line for line in lines if "J on [grid]" in line).split()[3:]]
+    felt = {line[:19].strip(): float(line.split()[-3]) for line in lines if line.startswith("  ") and "%" in line}
+    J = [felt["certified"], felt["the paper's"]]
     assert J[1] == pytest.approx(paper.J, rel=1e-5) and J[0] >= paper.J * (1 - 1e-6)
     B, theta, J_printed = _printed_design(certified)
     assert J_printed == pytest.approx(J[0], rel=1e-5)
@@ -338,7 +341,7 @@ def test_demo_prints_the_best_certified_design_beside_the_papers(fmus, tmp_path)
             warnings.simplefilter("ignore")
             return load_system(eye, sets)
 
-    stability = lines[lines.index(next(line for line in lines if line.startswith("stability on this loop"))):]
+    stability = lines[lines.index(next(line for line in lines if line.startswith("stability (rho"))):]
     printed = {line.split(":")[0].strip(): float(re.search(r"rho = (\S+):", line).group(1)) for line in stability[1:4]}
     paper_system = loop(design_values(paper.B, paper.theta))
     rho = sampled_loop(paper_system).spectral_radius()
