@@ -38,6 +38,9 @@ def base_type(vtype: str) -> str:
     """The FMI 2.0 base type a variable's type is stored and accessed as."""
     return "Integer" if vtype == ENUMERATION else vtype
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
+#: The parameters of M a ScatteringLeft or ScatteringRight reads in each ``mode`` (the others
+#: it ignores; the items of ``mode`` in their spec.toml). A pair of blocks shares them.
+MODE_PARAMETERS = {"generalized": ("b11", "b12", "b21", "b22", "theta"), "wave": ("b",)}
 
 # SI base-unit exponents (FMI 2.0 BaseUnit attributes) of every unit a spec may use.
 UNITS = {

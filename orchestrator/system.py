@@ -18,7 +18,7 @@ from .checks_section import read_checks
 from .config import ConfigError, Document, load_document
 from .graph import scattering_pairs
 from .paths import fmus_dir
-from .spec import component_names, depends_for, load_spec, violation
+from .spec import MODE_PARAMETERS, component_names, depends_for, load_spec, violation
 
 SIMULATION_KEYS = ("start", "stop", "step", "method", "loop_tolerance", "loop_max_iterations",
                    "divergence_bound", "substeps")
@@ -69,8 +69,6 @@ MAX_LOOP_ITERATIONS = 10_000
 #: An FMI 2.0 Integer is a C int (fmi2Integer): a config value outside this range cannot be set.
 INTEGER_RANGE = (-2**31, 2**31 - 1)
 CONNECTION_RE = re.compile(r"^\s*([A-Za-z_]\w*)\.(\w+)\s*->\s*([A-Za-z_]\w*)\.(\w+)\s*$")
-# the M of a scattering pair: the parameters both blocks must share, per mode
-SCATTERING_SHARED = {"generalized": ("b11", "b12", "b21", "b22", "theta"), "wave": ("b",)}
 # a name of the system FMU's variables ([export]): "T1", "channel.T1"
 EXPORT_NAME_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
 
@@ -573,7 +571,7 @@ def _check_scattering_pairs(doc: Document, components: dict, connections: list):
             raise doc.error(f"mode {right.choice('mode')!r} differs from {left.name}'s "
                             f"{left.choice('mode')!r}: the pair must share M.",
                             f"{right.key}.mode", "set the same mode in both blocks.")
-        for name in SCATTERING_SHARED.get(left.choice("mode"), ()):
+        for name in MODE_PARAMETERS.get(left.choice("mode"), ()):
             a, b = left.value(name), right.value(name)
             if a != b:
                 raise doc.error(f"{name} = {b!r} differs from {left.name}.{name} = {a!r}: "
@@ -685,7 +683,16 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
                             f"({', '.join(map(repr, values))}).", key,
                             "give them the same value: one parameter sets them all.")
         parameters.append(port(signals[0], name, "parameter", signals, values[0]))
-    shared = {n for names in SCATTERING_SHARED.values() for n in names} | {"mode"}
+    ignored = _ignored_by_mode(components, parameters)
+    if ignored:
+        message = (f"{doc.path or '<config>'}: export.parameters: "
+                   + "; ".join(f"{p.name} sets {', '.join(f'{i}.{v}' for i, v in p.targets)}, which "
+                               f"mode = {components[p.targets[0][0]].choice('mode')!r} ignores" for p in ignored)
+                   + ": left out of the system FMU (drop it from [export.parameters], or export the "
+                   "blocks' mode too).")
+        warnings.warn(message, ConfigWarning, stacklevel=3)
+        parameters = [p for p in parameters if p not in ignored]
+    shared = {n for names in MODE_PARAMETERS.values() for n in names} | {"mode"}
     for left, right in scattering_pairs(components, connections):
         for p in parameters:
             for a, b in ((left, right), (right, left)):
@@ -701,6 +708,23 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
             raise doc.error(f"{name!r} names two variables of the system FMU.", "export",
                             "give each exposed parameter a name of its own.")
     return Export(inputs, outputs, parameters)
+
+
+def _ignored_by_mode(components: dict, parameters: list) -> list:
+    """The exported parameters that set only parameters of ``M`` their scattering blocks' ``mode``
+    ignores (``MODE_PARAMETERS``: ``b`` in generalized mode, ``b11`` .. ``theta`` in wave mode),
+    unless that mode is exported too (an importer may then switch to the mode that reads them)."""
+    exported = {target for p in parameters for target in p.targets}
+
+    def ignored(instance, name):
+        component = components[instance]
+        if (component.builtin not in ("ScatteringLeft", "ScatteringRight")
+                or (instance, "mode") in exported):
+            return False
+        mode = component.choice("mode")
+        return any(name in names for other, names in MODE_PARAMETERS.items() if other != mode)
+
+    return [p for p in parameters if all(ignored(*target) for target in p.targets)]
 
 
 def _structural_parameters(component) -> set:

@@ -204,3 +204,31 @@ def test_a_bad_export_table_is_a_config_error(tmp_path, extra, message):
         warnings.simplefilter("ignore", ConfigWarning)
         with pytest.raises(ConfigError, match=message):
             load_system(_write(tmp_path, extra))
+
+
+def test_an_exported_parameter_the_mode_ignores_is_left_out_with_a_warning(tmp_path, fmus):
+    """Issue 20.3: section5's blocks are in generalized mode, which reads b11 .. theta and not
+    `b` (spec.toml; setting b = 200 in the exported FMU changed nothing). An exported `b` is
+    left out of the FMU's modelDescription, and the console says so, naming it."""
+    from fmpy import read_model_description
+
+    target = tmp_path / "s5.fmu"
+    table = ('export.parameters={T1 = "channel.T1", b = ["scattering_l.b", "scattering_r.b"], '
+             'b11 = ["scattering_l.b11", "scattering_r.b11"]}')
+    result = CliRunner().invoke(main, ["export-fmu", str(SECTION5), "-o", str(target),
+                                       "--set", "simulation.stop=0.1", "--set", table])
+    assert result.exit_code == 0, result.output
+    assert ("warning:" in result.output and "b sets scattering_l.b, scattering_r.b, which mode = "
+            "'generalized' ignores: left out of the system FMU" in result.output), result.output
+    parameters = {v.name for v in read_model_description(str(target)).modelVariables
+                  if v.causality == "parameter"}
+    assert parameters == {"T1", "b11"}
+
+
+def test_a_parameter_is_kept_when_the_mode_is_exported_too():
+    """An importer that may switch the mode may need `b`: nothing is left out, no warning."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConfigWarning)
+        system = load_system(SECTION5, ['export.parameters={b = ["scattering_l.b", "scattering_r.b"], '
+                                        'mode = ["scattering_l.mode", "scattering_r.mode"]}'])
+    assert [p.name for p in system.export.parameters] == ["b", "mode"]

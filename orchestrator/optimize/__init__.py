@@ -37,7 +37,8 @@ Modules: :mod:`.classes` (the class optima), :mod:`.family` (the family and wave
 ``ifofp_indices``...).
 """
 
-from .classes import (MODE_PARAMETERS, Optimum, box, certified_optimum, design_assignments,
+from ..spec import MODE_PARAMETERS
+from .classes import (Optimum, box, certified_optimum, design_assignments,
                       design_overrides, design_values, swarm_optimum)
 from .family import FamilyOptimum, WaveOptimum, family_curve, family_optimum, wave_optimum
 from .structure import BOUNDS, CLASSES, DESIGNS

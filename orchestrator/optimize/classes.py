@@ -46,10 +46,6 @@ class Optimum:
                 "delta_e": float(self.supply[0]), "eps_e": float(self.supply[1])}
 
 
-#: The parameters of a scattering block each ``mode`` reads (the others it ignores; spec.toml).
-MODE_PARAMETERS = {"generalized": ("b11", "b12", "b21", "b22", "theta"), "wave": ("b",)}
-
-
 def design_values(B, theta: float) -> dict:
     """The parameters that apply ``B`` and ``theta`` (rad) to a ScatteringLeft or
     ScatteringRight block: ``mode = "generalized"``, ``b11`` .. ``b22``, ``theta``."""
