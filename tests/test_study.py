@@ -467,3 +467,23 @@ def test_a_damaged_store_on_resume_is_a_config_error(tmp_path):
     path.write_bytes(bytes(data))
     with pytest.raises(ConfigError, match=r"results\.sqlite is damaged.*Fix: .*another --out"):
         run_study(study, tmp_path / "out", processes=False, progress=False, plots=False, resume=True)
+
+
+def test_an_element_of_a_list_column_is_read_by_whole_number_indexes():
+    """`Zh_abs[i]` is row r's list element i (numpy's own indexing is the expectation); only a
+    column name with whole numbers >= 0 may be indexed; an index past a row's list, or into a
+    number, is an error that names it."""
+    from orchestrator.study.expressions import ExpressionError, evaluate, parse
+
+    rng = np.random.default_rng(5)
+    lists, matrices = rng.uniform(1, 9, (6, 4)), rng.uniform(-1, 1, (6, 2, 2))
+    columns = {"Zh_abs": lists.tolist(), "B": matrices.tolist(), "J": rng.uniform(1, 2, 6)}
+    got = evaluate(parse("Zh_abs[3] / J - B[1][0]"), columns, 6)
+    np.testing.assert_allclose(got, lists[:, 3] / columns["J"] - matrices[:, 1, 0], rtol=1e-15)
+    for text in ["Zh_abs[-1]", "Zh_abs[0:2]", "Zh_abs[1.0]", "Zh_abs[True]", "Zh_abs[J]", "log10(J)[0]"]:
+        with pytest.raises(ExpressionError, match="whole-number indexes from 0"):
+            parse(text)
+    with pytest.raises(ExpressionError, match=r"Zh_abs\[4\]: a row's Zh_abs has 4 elements"):
+        evaluate(parse("Zh_abs[4]"), columns, 6)
+    with pytest.raises(ExpressionError, match=r"J\[0\]: J is not a list"):
+        evaluate(parse("J[0]"), columns, 6)

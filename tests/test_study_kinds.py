@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from orchestrator.cli import main
 from orchestrator.config import ConfigError, load_document
 from orchestrator.study import load_results, load_study, run_study
+from orchestrator.study.expressions import evaluate, parse
 from orchestrator.study.plots import heatmap_data
 from orchestrator.paths import CONFIGS_DIR
 
@@ -194,3 +195,63 @@ def test_force_growth_separates_growing_from_decaying_records():
     assert force_growth(np.exp(-t) * wave) < 1e-2
     assert force_growth(wave) == pytest.approx(1.0, abs=1e-3)
     assert force_growth(np.zeros(100)) is None and force_growth(np.ones(4)) is None
+
+
+def test_the_optimize_task_studies_the_family_and_wave_designs(tmp_path):
+    """Issue 20.4: `classes = ["family", "wave"]` (the product's headline designs) over the
+    delay. Each point's outputs are the optimizers' own (orchestrator.optimize family_optimum and
+    wave_optimum called directly on the point's config: the same code, so equal to rounding,
+    1e-12 relative); and wave variables are the family's member c = 0 when eps_e = 0, so the
+    family's J is never above the wave optimum's (within the search tolerance, 1e-9)."""
+    from orchestrator.case import load_case
+
+    delays = [0.01, 0.05]
+    path = one_axis_study(tmp_path, MSD, "components.channel.T1", delays,
+                          'kind = "optimize"\nclasses = ["family", "wave"]\nbounds = ["signed"]')
+    path.write_text(path.read_text() + '[[plot]]\nkind = "line"\nx = "T1"\nfile = "b.png"\n'
+                    'y = ["B_wave[0][0] ** 2", "B_family_signed[1][1]"]\n')
+    run = run_study(load_study(path), tmp_path / "out", workers=1, processes=False, progress=False)
+    frame = load_results(tmp_path / "out")
+    assert list(frame.status) == ["ok", "ok"]
+    # a list output plotted by its elements (issue 20.4): B_wave = diag(sqrt b, 1/sqrt b)
+    assert [p.name for p in run.plots] == ["b.png"] and run.plots[0].stat().st_size > 0
+    squared = evaluate(parse("B_wave[0][0] ** 2"), frame, len(frame))
+    assert np.allclose(squared, frame.impedance_wave, rtol=1e-12)
+    # the list outputs plot checks know (orchestrator.study.shapes) are the lists stored
+    from orchestrator.study.shapes import indexes_to_a_number
+
+    lists = {c for c in frame.columns if isinstance(frame[c].iloc[0], list)}
+    assert lists == {c for c in frame.columns if indexes_to_a_number("optimize", c)} == {
+        "B_family_signed", "B_wave"}
+    for row in frame.itertuples():
+        case = load_case(load_document(MSD, [f"components.channel.T1={row.T1!r}"]))
+        family, wave = case.family_optimum("signed"), case.wave_optimum()
+        assert row.J_family_signed == pytest.approx(family.J, rel=1e-12)
+        assert row.c_family_signed == pytest.approx(family.c, rel=1e-12, abs=1e-12)
+        assert np.allclose(row.B_family_signed, family.B, rtol=1e-12)
+        assert row.J_wave == pytest.approx(wave.J, rel=1e-12)
+        assert row.impedance_wave == pytest.approx(wave.b, rel=1e-12)
+        assert row.theta_deg_wave == pytest.approx(45.0, abs=1e-9)
+        if row.eps_e == 0.0:
+            assert row.J_family_signed <= row.J_wave * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("task, y, message, fix", [
+    ('kind = "cosim"\nimpedance_at = "multisine"', "Zh_abs", "Zh_abs is a list per point",
+     "write Zh_abs[0]"),
+    ('kind = "optimize"', "J_symmetric_signed / B_symmetric_signed[0]",
+     r"B_symmetric_signed is a list per point \(2 indexes", "write B_symmetric_signed[0][0]"),
+    ('kind = "optimize"', "J_symmetric_signed[0]", "J_symmetric_signed is not a list output",
+     "without an index"),
+    ('kind = "evaluate_cost"', "M[0][0][0]", "M is a list per point", "write M[0][0]"),
+])
+def test_a_list_output_plotted_whole_is_told_when_the_study_is_read(tmp_path, task, y, message, fix):
+    """Issue 20.4: a line of `Zh_abs` (a list per point) crashed with a traceback after every
+    point was stored. A built-in kind's list output is plotted by an element; named whole (or a
+    number indexed) it is an error with the plot's key and the fix when the study is read."""
+    path = one_axis_study(tmp_path, MSD, "components.environment.k", [2000.0], task)
+    path.write_text(path.read_text() + f'[[plot]]\nkind = "line"\nx = "k"\ny = "{y}"\n')
+    with pytest.raises(ConfigError, match=message) as info:
+        load_study(path)
+    assert info.value.key == "plot[0].y" and fix in info.value.fix
+    assert not (tmp_path / "out").exists()  # nothing computed

@@ -21,8 +21,8 @@ import numpy as np
 CLASSES = ("diagonal", "symmetric", "full")
 BOUNDS = ("nonneg", "signed")
 #: Design sets that are not classes of ``B`` (:mod:`orchestrator.optimize.family`): only
-#: ``telecosim optimize --class`` offers them; the config's ``[optimize] class``, ``demo`` and the
-#: study kinds keep to :data:`CLASSES`.
+#: ``telecosim optimize --class`` and the study kind ``optimize`` offer them; the config's
+#: ``[optimize] class``, ``demo`` and the other study kinds keep to :data:`CLASSES`.
 DESIGNS = ("family", "wave")
 _J = np.array([[0.0, -1.0], [1.0, 0.0]])
 

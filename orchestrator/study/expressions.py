@@ -5,6 +5,8 @@ expressions over the store's columns. They are parsed by :func:`parse` into a tr
 hold only
 
 - column names (``J_diagonal_nonneg``), numbers, strings (``'wave'``), ``true``/``false``;
+- an element of a list-valued column by whole-number indexes from 0: ``Zh_abs[2]`` (the third
+  frequency's ``|Z_h|``), ``B_symmetric_signed[0][1]``;
 - arithmetic ``+ - * / // % **`` and the signs ``+x``, ``-x``;
 - comparisons ``== != < <= > >=`` (chained, ``0 < x < 1``) and ``in``/``not in`` a list of
   literals (``design in ['wave', 'direct']``);
@@ -13,7 +15,7 @@ hold only
   bind tighter than a comparison and ``a > 1 & b < 2`` would not mean what it reads);
 - the functions of :data:`FUNCTIONS` (those of ``pandas.eval``), e.g. ``log10(J)``.
 
-Anything else (an attribute, a subscript, a call of any other name, a lambda, a comprehension,
+Anything else (an attribute, another subscript, a call of any other name, a lambda, a comprehension,
 ``@``) is an :class:`ExpressionError` when the study is read, before any point is computed.
 :func:`evaluate` computes a tree with numpy on the columns' arrays: it never reaches Python
 objects, so ``@pd.io.common.os.system('id')`` is refused, not run. Numbers are floats (``9**9**9``
@@ -81,9 +83,25 @@ def parse(text) -> ast.Expression:
 
 def names(tree: ast.Expression) -> set:
     """The column names an expression reads."""
+    return {name for name, _ in indexed(tree)}
+
+
+def indexed(tree: ast.Expression) -> list:
+    """``(column name, number of indexes it is read with)`` of each column an expression reads,
+    e.g. ``[("Zh_abs", 1), ("J", 0)]`` for ``Zh_abs[2] / J``."""
     functions = {id(n.func) for n in ast.walk(tree) if isinstance(n, ast.Call)}
-    return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id not in _WORDS
-            and id(n) not in functions}
+    inner = {id(n.value) for n in ast.walk(tree) if isinstance(n, ast.Subscript)}
+    found = []
+    for node in ast.walk(tree):
+        if id(node) in inner:
+            continue  # counted from the outermost subscript
+        base, depth = node, 0
+        while isinstance(base, ast.Subscript):
+            base, depth = base.value, depth + 1
+        if (isinstance(base, ast.Name) and base.id not in _WORDS and id(base) not in functions
+                and (depth or base is node)):
+            found.append((base.id, depth))
+    return found
 
 
 def evaluate(tree: ast.Expression, columns, length: int) -> np.ndarray:
@@ -118,13 +136,18 @@ def evaluate(tree: ast.Expression, columns, length: int) -> np.ndarray:
 def _check_node(node, lists) -> None:
     allowed = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.BoolOp, ast.Compare, ast.Name,
                ast.Constant, ast.Call, ast.List, ast.Tuple, ast.Load, ast.And, ast.Or,
-               *_BINARY, *_UNARY, *_COMPARE, ast.In, ast.NotIn)
+               ast.Subscript, *_BINARY, *_UNARY, *_COMPARE, ast.In, ast.NotIn)
     if not isinstance(node, allowed):
         raise ExpressionError(f"{_describe(node)} is not allowed (only column names, numbers, "
                               "arithmetic, comparisons, and/or/not and the functions "
                               f"{', '.join(FUNCTIONS)})")
     if isinstance(node, ast.Constant) and not isinstance(node.value, (int, float, str)):
         raise ExpressionError(f"the constant {node.value!r} is not allowed (numbers and strings only)")
+    if isinstance(node, ast.Subscript) and not (
+            isinstance(node.value, (ast.Name, ast.Subscript)) and isinstance(node.slice, ast.Constant)
+            and type(node.slice.value) is int and node.slice.value >= 0):
+        raise ExpressionError(f"{_describe(node)} is not allowed: an element of a list column is "
+                              "its name with whole-number indexes from 0, e.g. Zh_abs[2]")
     if isinstance(node, ast.Call):
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
             called = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)
@@ -144,7 +167,7 @@ def _check_node(node, lists) -> None:
 
 def _describe(node) -> str:
     text = ast.unparse(node) if isinstance(node, ast.expr) else ""
-    kind = {ast.Attribute: "an attribute", ast.Subscript: "a subscript", ast.Lambda: "a lambda",
+    kind = {ast.Attribute: "an attribute", ast.Subscript: "the subscript", ast.Lambda: "a lambda",
             ast.MatMult: "the operator @", ast.NamedExpr: "an assignment", ast.BitAnd: "& (write and)",
             ast.BitOr: "| (write or)", ast.Invert: "~ (write not)"}.get(type(node),
                                                                             type(node).__name__)
@@ -180,5 +203,27 @@ def _value(node, columns):
             result = np.logical_and(result, _COMPARE[type(op)](left, value))
             left = value
         return result
+    if isinstance(node, ast.Subscript):
+        return _element(node, columns)
     # ast.Call (checked by parse: a function of FUNCTIONS with its arguments)
     return FUNCTIONS[node.func.id](*(_value(a, columns) for a in node.args))
+
+
+def _element(node, columns) -> np.ndarray:
+    """``name[i][j]...`` per row: the element of each row's list (checked by parse: a column
+    name and whole numbers)."""
+    indexes = []
+    while isinstance(node, ast.Subscript):
+        indexes.insert(0, node.slice.value)
+        node = node.value
+    text = node.id + "".join(f"[{i}]" for i in indexes)
+    out = []
+    for value in columns[node.id]:
+        for i in indexes:
+            if not isinstance(value, (list, tuple, np.ndarray)):
+                raise ExpressionError(f"{text}: {node.id} is not a list of that depth (a row holds {value})")
+            if i >= len(value):
+                raise ExpressionError(f"{text}: a row's {node.id} has {len(value)} elements")
+            value = value[i]
+        out.append(value)
+    return np.asarray(out)

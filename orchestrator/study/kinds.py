@@ -4,6 +4,7 @@ Each kind is a task function ``(config, point, seed, options) -> dict`` (the con
 :mod:`orchestrator.study.tasks`). They reach the frequency-domain analysis and the
 co-simulation only through their public APIs (:func:`orchestrator.case.load_case`,
 :func:`orchestrator.optimize.certified_optimum` / :func:`~orchestrator.optimize.swarm_optimum`,
+:func:`~orchestrator.optimize.family_optimum` / :func:`~orchestrator.optimize.wave_optimum`,
 :func:`orchestrator.analysis.cost.cost`, :func:`orchestrator.simulate.simulate`).
 
 ``optimize``
@@ -12,10 +13,15 @@ co-simulation only through their public APIs (:func:`orchestrator.case.load_case
     particle swarm per class and bounds, each one restart with its own seed derived from the
     point's seed; swarm size and iterations from the base config's ``[optimize]``),
     ``supply`` (``"sweep"`` default, or ``"lmi"``: how ``(delta_e, eps_e)`` are computed).
+    ``classes`` may also hold the designs ``"family"`` (the certified family's optimum,
+    :func:`orchestrator.optimize.family_optimum`, per bounds) and ``"wave"`` (standard wave
+    variables with the ``J``-optimal ``b``, :func:`orchestrator.optimize.wave_optimum`; bounds
+    do not apply); the swarm runs for the classes of ``B`` only.
     Outputs per class ``C`` and bounds ``V``: ``J_C_V`` (certified optimum), ``theta_deg_C_V``,
-    ``B_C_V`` (2x2), ``boundary_C_V``; with swarm runs also ``Jswarm_best_C_V``,
-    ``Jswarm_worst_C_V``, ``Jswarm_spread_C_V = (worst - best) / J_C_V`` and
-    ``Jswarm_gap_C_V = best / J_C_V - 1``. Always ``delta_e``, ``eps_e`` and ``round_trip``
+    ``B_C_V`` (2x2), ``boundary_C_V`` (``family``: also ``c_family_V``; ``wave``: ``J_wave``,
+    ``theta_deg_wave``, ``B_wave``, ``boundary_wave`` and ``impedance_wave``, its ``b``); with
+    swarm runs also ``Jswarm_best_C_V``, ``Jswarm_worst_C_V``,
+    ``Jswarm_spread_C_V = (worst - best) / J_C_V`` and ``Jswarm_gap_C_V = best / J_C_V - 1``. Always ``delta_e``, ``eps_e`` and ``round_trip``
     (the delay ``T = T1 + T2``, s).
 ``evaluate_cost``
     Options: ``M`` (2x2, optional; default: the config's own ``B`` with ``theta`` from eq. 4
@@ -69,21 +75,35 @@ def _supply(case, method):
 
 def optimize(config, point, seed, options):
     """Certified optimum of ``B`` per class and bounds at one point (and the swarm's spread)."""
-    from ..optimize import certified_optimum, swarm_optimum
+    from ..optimize import certified_optimum, family_optimum, swarm_optimum, wave_optimum
 
     case = _case(config)
     settings = case.optimize
     supply = _supply(case, options.get("supply", "sweep"))
     out = {"delta_e": supply[0], "eps_e": supply[1], "round_trip": case.T}
     run = 0
+
+    def store(tag, best):
+        out.update({f"J_{tag}": best.J, f"theta_deg_{tag}": best.theta_deg,
+                    f"B_{tag}": best.B.tolist(), f"boundary_{tag}": bool(best.boundary)})
+
     for cls in options.get("classes", ["diagonal", "symmetric"]):
+        if cls == "wave":  # standard wave variables: no bounds, no swarm
+            best = wave_optimum(case.env, case.T, case.grid, supply)
+            store("wave", best)
+            out["impedance_wave"] = best.b  # (a column b_wave would be B_wave: SQLite ignores case)
+            continue
         for bounds in options.get("bounds", ["nonneg", "signed"]):
+            tag = f"{cls}_{bounds}"
+            if cls == "family":  # the certified family (no swarm)
+                best = family_optimum(case.env, case.T, bounds, settings["b_max"], case.grid, supply)
+                store(tag, best)
+                out[f"c_{tag}"] = best.c
+                continue
             common = dict(env=case.env, T=case.T, cls=cls, bounds=bounds, b_max=settings["b_max"],
                           grid=case.grid, supply=supply)
             best = certified_optimum(**common)
-            tag = f"{cls}_{bounds}"
-            out.update({f"J_{tag}": best.J, f"theta_deg_{tag}": best.theta_deg,
-                        f"B_{tag}": best.B.tolist(), f"boundary_{tag}": bool(best.boundary)})
+            store(tag, best)
             runs = int(options.get("swarm_runs", 0))
             if runs:
                 found = []
@@ -248,9 +268,9 @@ def check(study) -> None:
         raise doc.error(f"unknown option(s) {unknown} for kind {kind!r}.", f"task.{unknown[0]}",
                         f"use {', '.join(sorted(allowed))}.")
     if kind == "optimize":
-        from ..optimize import BOUNDS, CLASSES
+        from ..optimize import BOUNDS, CLASSES, DESIGNS
 
-        for key, names in (("classes", CLASSES), ("bounds", BOUNDS)):
+        for key, names in (("classes", CLASSES + DESIGNS), ("bounds", BOUNDS)):
             given = task.get(key, [])
             if (not isinstance(given, list) or not all(isinstance(g, str) for g in given)
                     or not set(given) <= set(names)):

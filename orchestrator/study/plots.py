@@ -24,8 +24,9 @@
     label = "J*"; unit = "..."; logy = true
 
 Expressions are data (:mod:`orchestrator.study.expressions`: column names, numbers, arithmetic,
-comparisons, and/or/not and a few functions; nothing that reaches Python), checked when the
-study is read and evaluated on the successful rows; a point that failed or is missing leaves a
+comparisons, and/or/not, a few functions and an element of a list column, ``Zh_abs[2]``; nothing
+that reaches Python), checked when the study is read (a list output of a built-in task kind
+named whole is an error then, :mod:`orchestrator.study.shapes`) and evaluated on the successful rows; a point that failed or is missing leaves a
 grey cell (heat map) or a gap (line).
 """
 
@@ -37,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from ..paths import OutsideFolder, inside
-from .expressions import ExpressionError, evaluate, parse
+from .expressions import ExpressionError, evaluate, indexed, parse
+from .shapes import LIST_OUTPUTS, indexes_to_a_number
 
 
 @dataclass
@@ -114,7 +116,7 @@ def check(study) -> None:
             [("value", spec["value"])] if kind == "heatmap" else
             [("y", text) for text in (spec["y"] if isinstance(spec["y"], list) else [spec["y"]])])
         for key, text in expressions:
-            _parsed(study, spec, key, text)
+            _check_lists(study, spec, key, text, _parsed(study, spec, key, text))
         _parameter(study, spec, "x")
         if kind == "heatmap":
             _parameter(study, spec, "y")
@@ -268,6 +270,23 @@ def _parsed(study, spec, key, text):
                                    "where = \"design == 'wave'\" (docs/studies.md).") from None
 
 
+def _check_lists(study, spec, key, text, tree) -> None:
+    """A list-valued output of a built-in task kind is read by an element, with as many
+    indexes as reach a number, and nothing else is indexed (:mod:`orchestrator.study.shapes`)."""
+    for name, depth in indexed(tree):
+        needed = indexes_to_a_number(study.task.get("kind"), name)
+        if needed is None or depth == needed:
+            continue
+        example = name + "[0]" * needed
+        what = (f"{name} is a list per point ({needed} index{'es' if needed > 1 else ''} to a "
+                f"number)" if needed else f"{name} is not a list output of the "
+                f"{study.task['kind']} task (its lists: {', '.join(LIST_OUTPUTS[study.task['kind']])})")
+        raise study.document.error(f"plot {spec.get('file', '')!r}: {key} = {text!r}: {what}.",
+                                   _key(study, spec, key),
+                                   f"write {example} (an element, indexes from 0)." if needed
+                                   else f"write {name} without an index.")
+
+
 def _computed(study, rows, spec, key, text) -> np.ndarray:
     """An expression of a plot per row of ``rows``."""
     try:
@@ -303,7 +322,8 @@ def _evaluate(study, rows, spec, key, expression):
     except (TypeError, ValueError):
         raise study.document.error(f"plot {spec.get('file', '')!r}: {key} = {expression!r} is not "
                                    "a number per row.", _key(study, spec, key),
-                                   "plot a numeric expression of the store's columns.") from None
+                                   "plot a numeric expression of the store's columns (a list "
+                                   "column by an element, e.g. Zh_abs[0]).") from None
 
 
 def _edges(parameter, centres):
