@@ -30,6 +30,22 @@ def test_analyze_section5(tmp_path):
     assert data["poles_in_band"] == [0.0]                       # the spring's pole at w = 0
     assert data["stability"]["verdict"] == "marginal"            # eps_e + delta_l = 0 + 0
     assert (tmp_path / "analysis_bode.png").stat().st_size > 0
+    # issue 20.5: what is marginal is the certificate; the loop itself is stable (its sampled
+    # spectral radius, from sampled_loop directly: printed to 6 digits)
+    import re
+
+    from orchestrator.analysis.sampled import sampled_loop
+    from orchestrator.system import load_system
+
+    assert "stable = False (marginal)" not in result.output
+    assert re.search(r"continuous certificate \(IF-OFP.*\): marginal, margins \(30, 0\) >= 0 but "
+                     r"not both > 0: it proves no stability either way", result.output), result.output
+    rho = sampled_loop(load_system(SECTION5)).spectral_radius()
+    printed = re.search(r"the loop itself, as sampled \(this delay\): spectral radius (\S+) < 1: stable",
+                        result.output)
+    assert rho < 1 and printed and float(printed.group(1)) == pytest.approx(rho, rel=1e-5)
+    assert data["sampled"]["spectral_radius"] == pytest.approx(rho, rel=1e-12)
+    assert "J sums over" not in result.output                     # one environment
 
 
 def test_analyze_warns_when_theta_is_not_the_passive_root_for_the_system(tmp_path):
@@ -81,6 +97,9 @@ def test_eye_family_runs(tmp_path):
     members = [float(cost(np.array(data["M"]), make_environment("EyeTissue", {**params, "m": params["m"] * f}),
                           grid, data["T"])) for f in np.linspace(0.95, 1.05, 5)]
     assert data["J"] == pytest.approx(sum(members), rel=1e-12)   # same sums, another order at most
+    # and the console says so (issue 20.5: the command line's J was 5x a one-member study's)
+    assert ("J sums over the 5 environments of [environment_family] (m = " in result.output
+            and "one of them alone gives about J / 5" in result.output), result.output
 
 
 def test_bad_input_is_a_clear_error(tmp_path):

@@ -154,9 +154,20 @@ def analyze(config, out, overrides):
     result["sampled"] = _sampled_analysis(load_system(config, overrides), s.M)
     _write_json(out_dir / "analysis.json", result)
     bode(out_dir / "analysis_bode.png", s.M, case.env, case.T, lo, hi, title=f"{Path(config).name}: config B")
-    click.echo(f"J = {J:.6g}, theta = {s.theta_deg:.4f} deg, stable = {result['stable']} "
-               f"({result['stability']['verdict']}) -> {out_dir / 'analysis.json'}")
+    verdict = result["stability"]["verdict"]
+    click.echo(f"J = {J:.6g}, theta = {s.theta_deg:.4f} deg -> {out_dir / 'analysis.json'}")
+    _echo_family(case)
+    margins = ", ".join(f"{m:.4g}" for m in test.margins)
+    click.echo(f"  continuous certificate (IF-OFP, Section 2.1; analysis.json `stable` = {result['stable']}): "
+               + {"certified": f"certified, margins ({margins}) > 0: stable for any constant delay",
+                  "marginal": f"marginal, margins ({margins}) >= 0 but not both > 0: it proves no "
+                              "stability either way (the loop's own is the next line)",
+                  "not certified": f"not certified (margins {margins}): it proves nothing"}[verdict])
     sampled = result["sampled"]
+    rho = sampled.get("spectral_radius")
+    click.echo("  the loop itself, as sampled (this delay): " + (
+        f"not analysed ({sampled['loop_reason']})" if rho is None else
+        f"spectral radius {rho:.6g} {'< 1: stable' if rho < 1 else '>= 1: not stable'}"))
     if "reason" in sampled and "certificate" not in sampled:
         click.echo(f"  sampled loop: not analysed ({sampled['reason']})")
     else:
@@ -212,14 +223,16 @@ def optimize(config, cls, certify, margin, bounds, seed, out, overrides, apply_)
     prepared = _prepared(case, doc)
     system = load_system(config, overrides)
     if (certify or default_certificate(system)) == "sampled":
-        return _optimize_sampled(config, doc, system, settings, env_idx, prepared, doc.output_dir(out),
-                                 overrides, apply_, SAMPLED_MARGIN if margin is None else margin)
+        _optimize_sampled(config, doc, system, settings, env_idx, prepared, doc.output_dir(out),
+                          overrides, apply_, SAMPLED_MARGIN if margin is None else margin)
+        return _echo_family(case)
     if settings["class"] == "free":
         raise doc.error("--class free is a design set of the sampled certificate only.", "optimize.class",
                         "add --certify sampled, or choose an eq. (4) class, family or wave.")
     if settings["class"] in DESIGNS:  # the certified family / wave variables: no swarm
-        return _optimize_design(config, doc, case, settings, (env_idx, left_idx, lmi), doc.output_dir(out),
-                          overrides, apply_)
+        _optimize_design(config, doc, case, settings, (env_idx, left_idx, lmi), doc.output_dir(out),
+                         overrides, apply_)
+        return _echo_family(case)
     supply = (env_idx.delta, env_idx.eps)
     common = dict(env=case.env, T=case.T, cls=settings["class"], bounds=settings["bounds"],
                   b_max=settings["b_max"], grid=case.grid, supply=supply)
@@ -251,6 +264,16 @@ def optimize(config, cls, certify, margin, bounds, seed, out, overrides, apply_)
         apply_design(Path(config), overrides, best.B, best.theta, target)
         message += f"; config with the optimum: {target}"
     click.echo(message)
+    _echo_family(case)
+
+
+def _echo_family(case) -> None:
+    """Say that the printed ``J`` sums over the environment family (eq. 14), when there is one."""
+    env = case.env
+    if env.size > 1:
+        click.echo(f"  J sums over the {env.size} environments of [environment_family] ({env.family} = "
+                   f"{min(env.values):.6g} .. {max(env.values):.6g}, eq. 14): one of them alone gives "
+                   f"about J / {env.size}")
 
 
 def _write_optimum(out_dir: Path, name: str, result: dict) -> Path:
@@ -448,15 +471,21 @@ def _optimize_sampled(config, doc, system, settings, env_idx, prepared, out_dir:
 
 
 def _sampled_analysis(system, M) -> dict:
-    """The sampled loop's IF-OFP indices (unit circle and discrete KYP LMI) and the sampled
-    certificate of ``M`` (docs/analysis.md section 9), or the reason it has none."""
+    """The sampled loop's spectral radius (its own stability at the config's delay,
+    docs/analysis.md section 7), its IF-OFP indices (unit circle and discrete KYP LMI) and the
+    sampled certificate of ``M`` (section 9), or the reasons it has none."""
     from ..analysis.certificate import (CertificateError, NotLinear, certify, sampled_indices,
                                         sampled_indices_lmi, sides)
+    from ..analysis.sampled import sampled_loop
 
+    try:
+        loop = {"spectral_radius": sampled_loop(system).spectral_radius()}
+    except NotLinear as exc:
+        loop = {"spectral_radius": None, "loop_reason": str(exc)}
     try:
         cut = sides(system)
     except (CertificateError, NotLinear) as exc:
-        return {"reason": str(exc)}
+        return {**loop, "reason": str(exc)}
     indices = {}
     for name, side, sign in (("operator", cut.operator, -1.0), ("remote", cut.remote, 1.0)):
         exact = sampled_indices(side, sign)
@@ -467,7 +496,7 @@ def _sampled_analysis(system, M) -> dict:
         except (ValueError, ArithmeticError) as exc:  # a solver failure: the exact value stands
             entry["lmi_error"] = str(exc)
         indices[name] = entry
-    return {"rate": 1.0 / cut.h, "delay_steps": cut.delay_steps, "indices": indices,
+    return {**loop, "rate": 1.0 / cut.h, "delay_steps": cut.delay_steps, "indices": indices,
             "certificate": certify(M, cut).to_dict(),
             "convention": "operator side: -G_l = the admittance f_m -> xdot_m; remote: G_r = f_e / xdot_s; "
                           "supply u y - delta u^2 - eps y^2"}
