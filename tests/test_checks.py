@@ -6,6 +6,7 @@ against serial, and the shipped configs' checks."""
 import json
 import re
 import shutil
+import tomllib
 import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -300,6 +301,39 @@ def test_golden_passes_when_recorded_and_says_config_changed_on_a_parameter(tmp_
     changed = by_name(run(tmp_path, path, overrides=["components.environment.k=510.0"]))["golden"]
     assert changed.status == "fail" and changed.value > 1
     assert "config changed" in changed.notes[-1] and "model changed" not in changed.notes[-1]
+    # the key that changed, with both values (issue 20.5): the config's k against the --set one
+    k = tomllib.loads((CONFIGS_DIR / "section5.toml").read_text())["components"]["environment"]["k"]
+    assert changed.notes[-1] == f"cause: config changed: components.environment.k: {json.dumps(k)} -> 510.0"
+
+
+def test_a_failing_check_names_its_set_and_the_count_is_singular(tmp_path):
+    """Issue 20.5: a failing check's lines name the overrides it ran with (its `set`), in the
+    console, the JUnit message and checks.json; one check of one config is "1 check in 1
+    config"."""
+    path = config(tmp_path, "section5.toml", GOLDEN.format(name="s5.csv"))
+    assert by_name(run(tmp_path, path, update_golden=True))["golden"].status == "pass"
+    out = tmp_path / "cli"
+    result = CliRunner().invoke(main, ["check", str(path), "--out", str(out),
+                                       "--set", "components.environment.k=510.0"])
+    assert result.exit_code == 1, result.output
+    assert "        ran with set = ['simulation.stop=0.2']" in result.output.splitlines()
+    assert "1 check in 1 config: 0 passed, 1 failed, 0 not evaluated, 0 config errors (0 files skipped)" \
+        in result.output
+    failure = ET.parse(out / "junit.xml").getroot().find(".//testcase[@name='golden']/failure")
+    assert failure.get("message").endswith("(with set = ['simulation.stop=0.2'])")
+    summary = json.loads((out / "checks.json").read_text())
+    assert summary["configs"][0]["checks"][0]["set"] == ["simulation.stop=0.2"]
+
+
+def test_a_reference_without_key_values_says_how_to_have_them_named():
+    """A reference written before the keys were recorded (the shipped ones) still says that the
+    config changed, and how to have the keys named."""
+    from orchestrator.checks.golden import diagnosis
+
+    now = {"config_sha256": "b" * 64, "config": {"simulation.stop": 1.0}, "fmus": {}, "engine": "c"}
+    causes = diagnosis({"config_sha256": "a" * 64, "fmus": {}}, now)
+    assert causes == ["config changed (its SHA-256 differs from the reference's, which records no "
+                      "keys: write the reference again with --update-golden to have them named)"]
 
 
 def test_golden_says_model_changed_when_an_fmu_differs(tmp_path, fmu):

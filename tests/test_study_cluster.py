@@ -227,7 +227,7 @@ over = {{paths = {BOTH_DELAYS}, values = [0.0005, 0.01]}}
     result = CliRunner().invoke(main, ["check", str(path), "--scheduler", tls_scheduler,
                                        *_tls(pki, "client"), "--out", str(out)])
     assert result.exit_code == 0, result.output
-    assert "1 checks in 1 configs: 1 passed" in result.output
+    assert "1 check in 1 config: 1 passed" in result.output
     frame = load_results(out / "section5_direct" / "any_delay")
     assert len(frame) == 2 and all(w.startswith("tls://127.0.0.1:") for w in frame.worker)
 

@@ -3,7 +3,8 @@
 A reference is a CSV or Parquet file of ``time`` and the compared signals (one row per
 communication point), written by ``telecosim check --update-golden`` together with its
 *provenance*: the SHA-256 of the effective config (without ``[checks]``,
-:func:`orchestrator.simulate.config_hash`), and per instance its FMU, the FMU file's SHA-256 and,
+:func:`orchestrator.simulate.config_hash`) and its values by dotted key (so that a mismatch names
+the keys that changed), and per instance its FMU, the FMU file's SHA-256 and,
 for FMUs built by telecosim, the hash of the sources it was built from (``sources/build.hash``
 inside the FMU). In a CSV file the provenance is the first line (``# telecosim-golden {json}``),
 in a Parquet file the schema metadata (key ``telecosim_golden``). A ``results.csv`` or
@@ -98,8 +99,40 @@ def provenance(result) -> dict:
     for name, comp in result.system.components.items():
         fmus[name] = {"fmu": comp.fmu, "sha256": summary["fmus"][name]["sha256"],
                       "build_hash": build_hash(comp.path)}
-    return {"config_sha256": summary["config_sha256"], "engine": summary["engine"],
-            "step": summary["step"], "fmus": fmus}
+    return {"config_sha256": summary["config_sha256"], "config": config_values(result.system.doc.data),
+            "engine": summary["engine"], "step": summary["step"], "fmus": fmus}
+
+
+def config_values(data: dict, prefix: str = "") -> dict:
+    """The effective config as ``{dotted key: value}``, without ``[checks]`` (what
+    :func:`orchestrator.simulate.config_hash` hashes), so that a mismatch names the keys that
+    changed."""
+    out = {}
+    for key, value in data.items():
+        if not prefix and key == "checks":
+            continue
+        if isinstance(value, dict):
+            out.update(config_values(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = json.loads(json.dumps(value, default=str))
+    return out
+
+
+def _config_changes(old, new: dict) -> str:
+    """What changed between two :func:`config_values` (``key: old -> new``), or why it is not
+    known (a reference written before the keys were recorded)."""
+    if not isinstance(old, dict):
+        return ("config changed (its SHA-256 differs from the reference's, which records no keys: "
+                "write the reference again with --update-golden to have them named)")
+    gone = object()
+
+    def text(value):
+        return "(none)" if value is gone else json.dumps(value)
+
+    changed = [f"{k}: {text(old.get(k, gone))} -> {text(new.get(k, gone))}" for k in sorted(set(old) | set(new))
+               if text(old.get(k, gone)) != text(new.get(k, gone))]
+    shown = "; ".join(changed[:10]) + (f"; and {len(changed) - 10} more" if len(changed) > 10 else "")
+    return f"config changed: {shown or 'the same keys and values (its SHA-256 differs)'}"
 
 
 def compared_signals(check, point) -> list:
@@ -167,7 +200,7 @@ def diagnosis(reference: dict | None, now: dict) -> list:
                 "is unknown"]
     causes = []
     if reference.get("config_sha256") != now["config_sha256"]:
-        causes.append("config changed (its SHA-256 differs from the reference's)")
+        causes.append(_config_changes(reference.get("config"), now["config"]))
     models = []
     old, new = reference.get("fmus", {}), now["fmus"]
     for name in sorted(set(old) | set(new)):

@@ -61,6 +61,8 @@ class CheckResult:
         Time spent on the check (over all its points).
     points : list of dict
         Per point of the axis: ``at``, ``status``, ``value``, ``text``.
+    assignments : tuple of str
+        The check's ``set``: what its run changed in the config.
     """
 
     config: str
@@ -74,13 +76,19 @@ class CheckResult:
     notes: list = field(default_factory=list)
     seconds: float = 0.0
     points: list = field(default_factory=list)
+    assignments: tuple = ()
+
+    @property
+    def ran_with(self) -> str:
+        """``with set = [...]`` (the check's own overrides), or ``""``."""
+        return f"with set = [{', '.join(map(repr, self.assignments))}]" if self.assignments else ""
 
     @property
     def message(self) -> str:
-        """One line: measured vs limit (and where)."""
+        """One line: measured vs limit (and where, and the check's ``set``)."""
         at = f" at {self.where}" if self.where else ""
         verdict = {"pass": "within", "fail": "outside", "error": "not evaluated against"}[self.status]
-        return f"{self.text}{at}: {verdict} the limit {self.limit}"
+        return f"{self.text}{at}: {verdict} the limit {self.limit}" + (f" ({self.ran_with})" if self.ran_with else "")
 
     def details(self) -> str:
         lines = list(self.notes)
@@ -89,8 +97,9 @@ class CheckResult:
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("name", "kind", "status", "value", "text", "limit",
-                                              "where", "notes", "seconds", "points")}
+        return {**{k: getattr(self, k) for k in ("name", "kind", "status", "value", "text", "limit",
+                                                 "where", "notes", "seconds", "points")},
+                "set": list(self.assignments)}
 
 
 @dataclass
@@ -472,6 +481,7 @@ def _combine(check: Check, label: str, points: list) -> CheckResult:
                        value=chosen["value"], text=chosen["text"],
                        limit=chosen.get("limit") or check.limit_text(),
                        where=where, notes=notes, seconds=sum(m["seconds"] for _, m in points),
+                       assignments=tuple(check.assignments),
                        points=[{"at": v, "status": m["status"], "value": m["value"], "text": m["text"]}
                                for v, m in points] if axis is not None else [])
 

@@ -35,8 +35,15 @@ def _echo_config(report) -> None:
         click.echo(f"  {STATUS[result.status]:5s} {result.name:{width}s}  {result.kind:12s} "
                    f"{result.text}{at}  [{result.limit}]  {result.seconds:.2f} s")
         if result.status != "pass":
+            if result.ran_with:
+                click.echo(f"        ran {result.ran_with}")
             for note in result.notes[:4]:
                 click.echo(f"        {note.splitlines()[0] if note else note}")
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 config``, ``2 configs``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 @click.command("check")
@@ -77,10 +84,10 @@ def check(paths, junit, out, workers, cluster, update_golden, force, overrides):
     junit_path = write_junit(report, Path(junit) if junit else out / "junit.xml")
     summary = write_summary(report, out / "checks.json")
     configs = sum(c.skipped is None for c in report.configs)
-    click.echo(f"{len(report.results)} checks in {configs} configs: {counts['pass']} passed, "
-               f"{counts['fail']} failed, {counts['error']} not evaluated, "
-               f"{counts['config errors']} config errors ({counts['skipped']} files skipped) in "
-               f"{report.seconds:.1f} s; JUnit {junit_path}, results {summary}")
+    click.echo(f"{_count(len(report.results), 'check')} in {_count(configs, 'config')}: "
+               f"{counts['pass']} passed, {counts['fail']} failed, {counts['error']} not evaluated, "
+               f"{_count(counts['config errors'], 'config error')} ({_count(counts['skipped'], 'file')} "
+               f"skipped) in {report.seconds:.1f} s; JUnit {junit_path}, results {summary}")
     if not report.results and not counts["config errors"]:
         click.echo("error: no check found: add [checks.NAME] tables to the configs (docs/ci.md).",
                    err=True)
