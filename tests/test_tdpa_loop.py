@@ -168,3 +168,26 @@ def test_analysis_case_of_a_tdpa_channel():
                                        "components.scattering_l.theta=0.0",
                                        "components.scattering_r.theta=0.0"]))
     assert error.value.key == "components.channel.lanes"
+
+
+def test_run_reports_the_energy_the_passivity_controllers_removed(tmp_path, fmus):
+    """Issue 20.5: `run` showed no sign of the TDPA's work (only summary.json had `E:pc`). The
+    console line is the channel's own outputs E_pc_l + E_pc_r at the end of results.csv
+    (printed to 4 significant digits: 5e-4 relative), and it is not 0 for the direct TDPA eye."""
+    import re
+
+    import pandas as pd
+    from click.testing import CliRunner
+
+    from orchestrator.cli import main
+
+    result = CliRunner().invoke(main, ["run", str(TDPA_DIRECT), "--set", "simulation.stop=2.0",
+                                       "--out", str(tmp_path), "--no-plots"])
+    assert result.exit_code == 0, result.output
+    printed = re.search(r"passivity controllers removed E_pc\(T\) = (\S+) J", result.output)
+    last = pd.read_csv(tmp_path / "results.csv").iloc[-1]
+    removed = last["channel.E_pc_l"] + last["channel.E_pc_r"]
+    assert printed and removed > 0 and float(printed.group(1)) == pytest.approx(removed, rel=5e-4)
+    plain = CliRunner().invoke(main, ["run", str(WAVE), "--set", "simulation.stop=0.2",
+                                      "--out", str(tmp_path / "wave"), "--no-plots"])
+    assert plain.exit_code == 0 and "passivity controllers" not in plain.output  # no TdpaChannel

@@ -27,6 +27,10 @@ def _report(result, out: Path) -> None:
     if channel and s["channel_passive"] is not None:
         click.echo(f"channel energy E(T) = {channel['final']:.4g} J, min E(t) = {channel['min']:.4g} J"
                    f" ({'passive' if s['channel_passive'] else 'ACTIVE: E(t) < 0'})")
+    removed = s["energy_J"].get("pc")
+    if removed and removed["final"] is not None:  # TdpaChannels: E:pc of summary.json
+        click.echo(f"passivity controllers removed E_pc(T) = {removed['final']:.4g} J (E_pc_l + E_pc_r "
+                   "of the TdpaChannels, E:pc in results and summary.json)")
     click.echo(f"wrote {', '.join(p.name for p in result.files)} to {out}")
 
 
