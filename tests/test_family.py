@@ -391,8 +391,9 @@ def test_applied_family_member_runs_and_displays_eq8(tmp_path):
 
 
 def test_family_and_wave_are_not_B_classes(tmp_path):
-    """They are offered by `optimize --class` only; the config's [optimize] class (used by demo and
-    the study kinds) and the study kinds' classes keep to the B classes."""
+    """They are offered by `optimize --class` and the study kind `optimize` (issue 20.4: its
+    outputs, tests/test_study_kinds.py); the config's [optimize] class (used by demo and the
+    other study kinds) keeps to the B classes."""
     from orchestrator.study import load_study
     from orchestrator.study.kinds import check
 
@@ -409,8 +410,10 @@ path = "components.environment.k"
 values = [500.0]
 [task]
 kind = "optimize"
-classes = ["family"]
+classes = ["family", "wave"]
 """)
+    check(load_study(study))  # accepted
+    study.write_text(study.read_text().replace('"wave"]', '"waves"]'))
     with pytest.raises(ConfigError, match="task.classes"):
         check(load_study(study))
 
