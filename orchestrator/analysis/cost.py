@@ -15,6 +15,8 @@ not integrable at 0. The grid value of ``J`` is then dominated by the points nea
 
 from __future__ import annotations
 
+import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,22 +137,74 @@ def prepare(env, grid: Grid, T: float) -> Prepared:
 BLOCK_POINTS = 32768
 
 
+class Workspace(threading.local):
+    """Scratch arrays that every cost evaluation of a thread reuses, so that evaluating ``J``
+    allocates nothing of the grid's size.
+
+    A fresh allocation of a few hundred kB per evaluation is what glibc serves by ``mmap`` when
+    its threshold is fixed (as Dask's workers set it, docs/performance.md): a page fault per 4 kB
+    and an ``munmap`` per evaluation, which made a study spend most of its time in the kernel.
+    The evaluations block their candidates to about :data:`BLOCK_POINTS` grid points, so each
+    kept array stays that small.
+    """
+
+    def __init__(self):
+        self.flat, self.views = {}, {}
+
+    def get(self, name: str, shape: tuple) -> np.ndarray:
+        """A contiguous float array of ``shape`` kept under ``name`` (a view of the thread's
+        buffer, grown only when a larger one is asked for); its contents are undefined, and
+        the next ``get`` of the same name returns the same memory."""
+        view = self.views.get((name, shape))
+        if view is None:
+            size = math.prod(shape)
+            kept = self.flat.get(name)
+            if kept is None or kept.size < size:
+                kept = self.flat[name] = np.empty(size)
+                self.views = {key: v for key, v in self.views.items() if key[0] != name}
+            view = self.views[(name, shape)] = kept[:size].reshape(shape)
+        return view
+
+
+#: The scratch arrays of the cost kernels (:class:`Workspace`; one set per thread).
+WORKSPACE = Workspace()
+
+
 def _cost_block(M, prep: Prepared) -> np.ndarray:
     """``J`` of a block of ``M`` from the factorised error (docs/analysis.md, eq. 8 rearranged):
 
     ``Z_h - Z_e = (1 - e) (c + (a + b) Z_e + d Z_e^2) / (a e - b + d Z_e (e - 1))`` with
     ``a = mu12 mu21``, ``b = mu11 mu22``, ``c = mu11 mu21``, ``d = mu12 mu22``, ``e = exp(-sT)``:
-    real arithmetic on precomputed arrays, no complex division.
+    real arithmetic on precomputed arrays, no complex division. The grid-sized temporaries are
+    :data:`WORKSPACE`'s (in place, the same operations in the same order as
+    the plain expression ``((nr nr + ni ni) / (dr dr + di di)) @ weight``: the same bits).
     """
     M = np.asarray(M, dtype=float)
     m11, m12, m21, m22 = (M[..., i, j][..., None] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
     a, b, c, d = m12 * m21, m11 * m22, m11 * m21, m12 * m22
+    ab = a + b
     zr, zi, z2r, z2i, er, ei, qr, qi, weight = prep.parts
-    nr = c + (a + b) * zr + d * z2r
-    ni = (a + b) * zi + d * z2i
-    dr = a * er - b + d * qr
-    di = a * ei + d * qi
-    return ((nr * nr + ni * ni) / (dr * dr + di * di)) @ weight
+    shape = (len(ab), zr.size)
+    nr, ni, dr, di, tmp = (WORKSPACE.get(name, shape) for name in ("nr", "ni", "dr", "di", "tmp"))
+    np.multiply(ab, zr, out=nr)          # nr = c + (a + b) zr + d z2r
+    nr += c
+    nr += np.multiply(d, z2r, out=tmp)
+    np.multiply(ab, zi, out=ni)          # ni = (a + b) zi + d z2i
+    ni += np.multiply(d, z2i, out=tmp)
+    np.multiply(a, er, out=dr)           # dr = a er - b + d qr
+    dr -= b
+    dr += np.multiply(d, qr, out=tmp)
+    np.multiply(a, ei, out=di)           # di = a ei + d qi
+    di += np.multiply(d, qi, out=tmp)
+    nr *= nr
+    ni *= ni
+    nr += ni
+    dr *= dr
+    di *= di
+    dr += di
+    nr /= dr
+    # one M: a dot product of vectors, as the plain expression on 1-D arrays computes it
+    return nr[0] @ weight if M.ndim == 2 else nr @ weight
 
 
 def cost_from(M, prep: Prepared) -> np.ndarray:

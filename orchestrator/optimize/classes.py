@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..analysis.cost import Grid, cost_from, prepare
+from ..analysis.cost import Grid, Prepared, cost_from, prepare
 from ..analysis.dissipativity import family_indices
 from ..analysis.scattering import batch_matrices, check_supply, scattering_matrix, supply_matrix
 from . import reference, structure, swarm as pso
@@ -65,7 +65,7 @@ def design_overrides(values: dict, sides=("scattering_l", "scattering_r")) -> li
     return [f"{key}={value!r}" for key, value in design_assignments(values, sides).items()]
 
 
-def _setup(env, T, cls, bounds, b_max, grid, supply):
+def _setup(env, T, cls, bounds, b_max, grid, supply, prepared):
     check_class(cls, bounds)
     if not (np.isfinite(b_max) and b_max > 0):
         raise ValueError(f"b_max must be > 0, got {b_max!r}")
@@ -75,7 +75,8 @@ def _setup(env, T, cls, bounds, b_max, grid, supply):
         supply = (ind.delta, ind.eps)
     Pe = supply_matrix(*supply)
     check_supply(Pe)
-    return grid, prepare(env, grid, T), Pe, (float(supply[0]), float(supply[1]))
+    prep = prepared if prepared is not None else prepare(env, grid, T)
+    return grid, prep, Pe, (float(supply[0]), float(supply[1]))
 
 
 def _design(B, Pe, prep, **fields) -> Optimum:
@@ -85,8 +86,11 @@ def _design(B, Pe, prep, **fields) -> Optimum:
 
 
 def certified_optimum(env, T: float, cls: str = "diagonal", bounds: str = "nonneg", b_max: float = 100.0,
-                      grid: Grid | None = None, supply=None) -> Optimum:
+                      grid: Grid | None = None, supply=None, prepared: Prepared | None = None) -> Optimum:
     """Certified minimum of ``J`` over the class (one-dimensional global search over ``phi``).
+
+    ``prepared``: ``prepare(env, grid, T)`` when the caller has it already (e.g. for several
+    classes of the same case), else it is computed here.
 
     Examples
     --------
@@ -96,7 +100,7 @@ def certified_optimum(env, T: float, cls: str = "diagonal", bounds: str = "nonne
     >>> round(opt.J)
     734
     """
-    grid, prep, Pe, supply = _setup(env, T, cls, bounds, b_max, grid, supply)
+    grid, prep, Pe, supply = _setup(env, T, cls, bounds, b_max, grid, supply, prepared)
     arcs = structure.reachable_arcs(Pe, cls, bounds)
     found = reference.search(prep, Pe, arcs)
     B = structure.b_from_phi(found.phi, Pe, cls, bounds, b_max)
@@ -127,9 +131,10 @@ def box(cls: str, bounds: str, b_max: float) -> tuple[np.ndarray, np.ndarray]:
 
 def swarm_optimum(env, T: float, cls: str = "diagonal", bounds: str = "nonneg", b_max: float = 100.0,
                   grid: Grid | None = None, seed: int = 0, swarm: int = 40, iterations: int = 100,
-                  restarts: int = 3, supply=None) -> Optimum:
-    """The paper's particle-swarm search over the entries of ``B`` (singular candidates cost ``inf``)."""
-    grid, prep, Pe, supply = _setup(env, T, cls, bounds, b_max, grid, supply)
+                  restarts: int = 3, supply=None, prepared: Prepared | None = None) -> Optimum:
+    """The paper's particle-swarm search over the entries of ``B`` (singular candidates cost ``inf``;
+    ``prepared`` as for :func:`certified_optimum`)."""
+    grid, prep, Pe, supply = _setup(env, T, cls, bounds, b_max, grid, supply, prepared)
 
     def f(x):
         M, valid = batch_matrices(_unpack(x, cls), Pe)

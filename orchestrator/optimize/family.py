@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from ..analysis.cost import Grid, Prepared, cost_from, prepare
+from ..analysis.cost import WORKSPACE, Grid, Prepared, cost_from, prepare
 from ..analysis.dissipativity import family_indices
 from ..analysis.scattering import check_supply, rotation, scattering_matrix, supply_matrix, wave_variables
 from . import reference, structure
@@ -107,16 +107,22 @@ class BatchCost:
         return _forms(M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1])
 
     def of_forms(self, V, U) -> np.ndarray:
-        """``J`` from coefficient rows (:meth:`forms`), ``inf`` where it is not finite."""
+        """``J`` from coefficient rows (:meth:`forms`), ``inf`` where it is not finite.
+
+        The block temporaries are :data:`orchestrator.analysis.cost.WORKSPACE`'s (nothing of
+        the grid's size is allocated per call)."""
         out = np.empty(len(V))
         n = self.n
         for i in range(0, len(V), self.step):
-            num = V[i:i + self.step] @ self.BN
-            den = U[i:i + self.step] @ self.BD
+            rows = len(V[i:i + self.step])
+            num = np.matmul(V[i:i + self.step], self.BN, out=WORKSPACE.get("bn", (rows, 2 * n)))
+            den = np.matmul(U[i:i + self.step], self.BD, out=WORKSPACE.get("bd", (rows, 2 * n)))
             num *= num
             den *= den
+            ratio = np.add(num[:, :n], num[:, n:], out=WORKSPACE.get("bq", (rows, n)))
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                out[i:i + self.step] = ((num[:, :n] + num[:, n:]) / (den[:, :n] + den[:, n:])) @ self.weight
+                ratio /= np.add(den[:, :n], den[:, n:], out=WORKSPACE.get("bs", (rows, n)))
+            out[i:i + self.step] = ratio @ self.weight
         return np.where(np.isfinite(out), out, np.inf)
 
     def __call__(self, M) -> np.ndarray:
@@ -127,13 +133,15 @@ class BatchCost:
     def one(self, m11: float, m12: float, m21: float, m22: float) -> float:
         """``J`` of one ``M`` given by its entries (scalar arithmetic for the coefficients)."""
         a, b, c, d = m12 * m21, m11 * m22, m11 * m21, m12 * m22
-        num = np.array([c, a + b, d]) @ self.BN
-        den = np.array([a, b, d]) @ self.BD
+        n = self.n
+        num = np.matmul(np.array([c, a + b, d]), self.BN, out=WORKSPACE.get("bn", (2 * n,)))
+        den = np.matmul(np.array([a, b, d]), self.BD, out=WORKSPACE.get("bd", (2 * n,)))
         num *= num
         den *= den
-        n = self.n
+        ratio = np.add(num[:n], num[n:], out=WORKSPACE.get("bq", (n,)))
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            J = float(((num[:n] + num[n:]) / (den[:n] + den[n:])) @ self.weight)
+            ratio /= np.add(den[:n], den[n:], out=WORKSPACE.get("bs", (n,)))
+            J = float(ratio @ self.weight)
         return J if math.isfinite(J) else math.inf
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ..analysis.cost import Prepared, cost_from
-from .structure import matrices
+from .structure import matrices, second_row_map
 
 #: Relative distance from an open arc end where the search stops (``B`` becomes singular there).
 EDGE = 1e-6
@@ -36,10 +36,11 @@ def search(prep: Prepared, Pe, arcs, n_scan: int = 192, refine: int = 3, xatol: 
     t = (1 - np.cos(np.pi * np.linspace(0.0, 1.0, n_scan))) / 2
     candidates = []
     evaluations = 0
+    rows = second_row_map(Pe)
     for lo, hi in arcs:
         a, b = lo + EDGE * (hi - lo), hi - EDGE * (hi - lo)
         phi = a + (b - a) * t
-        J = cost_from(matrices(phi, Pe), prep)
+        J = cost_from(matrices(phi, Pe, rows), prep)
         evaluations += phi.size
         J = np.where(np.isfinite(J), J, np.inf)
         interior = np.where((J[1:-1] <= J[:-2]) & (J[1:-1] <= J[2:]))[0] + 1
@@ -52,7 +53,7 @@ def search(prep: Prepared, Pe, arcs, n_scan: int = 192, refine: int = 3, xatol: 
     best = None
     for J0, phi, i, a, b in candidates[:refine]:
         lo, hi = phi[max(i - 1, 0)], phi[min(i + 1, len(phi) - 1)]
-        res = minimize_scalar(lambda x: float(cost_from(matrices(x, Pe), prep)), bounds=(lo, hi),
+        res = minimize_scalar(lambda x: float(cost_from(matrices(x, Pe, rows), prep)), bounds=(lo, hi),
                               method="bounded", options={"xatol": xatol})
         evaluations += int(res.nfev)
         x, fx = (float(res.x), float(res.fun)) if res.fun <= J0 else (float(phi[i]), J0)

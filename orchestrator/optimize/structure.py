@@ -33,11 +33,17 @@ def first_row(phi) -> np.ndarray:
     return np.stack([np.cos(phi), np.sin(phi)], -1)
 
 
-def matrices(phi, Pe) -> np.ndarray:
+def second_row_map(Pe) -> np.ndarray:
+    """``(J P_e^-1)^T``: the second row of :func:`matrices` is ``m1 @ second_row_map(Pe)``."""
+    return (_J @ np.linalg.inv(Pe)).T
+
+
+def matrices(phi, Pe, row_map=None) -> np.ndarray:
     """A representative ``M`` for each ``phi``: rows ``m1`` and ``J P_e^-1 m1`` (``Z_h`` is the same
-    for every ``M`` the eq.-(4) construction gives with that first-row direction)."""
+    for every ``M`` the eq.-(4) construction gives with that first-row direction). ``row_map``:
+    :func:`second_row_map` of ``Pe`` when the caller keeps it (many calls with the same ``Pe``)."""
     m1 = first_row(phi)
-    m2 = m1 @ (_J @ np.linalg.inv(Pe)).T
+    m2 = m1 @ (second_row_map(Pe) if row_map is None else row_map)
     return np.stack([m1, m2], -2)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..config import ConfigError
 from . import kinds
+from .allocator import worker_allocator
 from .definition import Study, point_seed
 from .store import STORE_NAME, Store
 from .tasks import run_batch
@@ -352,6 +353,7 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, proce
     log : callable, optional
         Receives a one-line description of the cluster.
 
+    Worker processes start with the allocator set-up of :mod:`orchestrator.study.allocator`.
     Close both when done (``client.close(); cluster.close()``). Another client can join the same
     cluster at ``cluster.scheduler_address`` (e.g. ``run_study(..., scheduler=address)``).
     """
@@ -359,7 +361,7 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, proce
 
     n = int(workers or _cores())
     # any free port for the scheduler's HTTP server (8787 may be taken by another cluster)
-    with _workers_ignore_interrupts():
+    with _workers_ignore_interrupts(), worker_allocator():
         cluster = LocalCluster(n_workers=n, threads_per_worker=int(threads_per_worker),
                                processes=processes, dashboard_address=":0",
                                **({"host": "127.0.0.1"} if processes else {}))

@@ -69,17 +69,19 @@ def _supply(case, method):
 
 def optimize(config, point, seed, options):
     """Certified optimum of ``B`` per class and bounds at one point (and the swarm's spread)."""
+    from ..analysis.cost import prepare
     from ..optimize import certified_optimum, swarm_optimum
 
     case = _case(config)
     settings = case.optimize
     supply = _supply(case, options.get("supply", "sweep"))
+    prepared = prepare(case.env, case.grid, case.T)     # once for every class and bounds
     out = {"delta_e": supply[0], "eps_e": supply[1], "round_trip": case.T}
     run = 0
     for cls in options.get("classes", ["diagonal", "symmetric"]):
         for bounds in options.get("bounds", ["nonneg", "signed"]):
             common = dict(env=case.env, T=case.T, cls=cls, bounds=bounds, b_max=settings["b_max"],
-                          grid=case.grid, supply=supply)
+                          grid=case.grid, supply=supply, prepared=prepared)
             best = certified_optimum(**common)
             tag = f"{cls}_{bounds}"
             out.update({f"J_{tag}": best.J, f"theta_deg_{tag}": best.theta_deg,
