@@ -77,12 +77,16 @@ def optimize(config, point, seed, options):
     supply = _supply(case, options.get("supply", "sweep"))
     prepared = prepare(case.env, case.grid, case.T)     # once for every class and bounds
     out = {"delta_e": supply[0], "eps_e": supply[1], "round_trip": case.T}
-    run = 0
+    run, searched = 0, {}
     for cls in options.get("classes", ["diagonal", "symmetric"]):
         for bounds in options.get("bounds", ["nonneg", "signed"]):
             common = dict(env=case.env, T=case.T, cls=cls, bounds=bounds, b_max=settings["b_max"],
                           grid=case.grid, supply=supply, prepared=prepared)
-            best = certified_optimum(**common)
+            # the bounds restrict off-diagonal entries only: one search serves diagonal B of both
+            key = cls if cls == "diagonal" else (cls, bounds)
+            if key not in searched:
+                searched[key] = certified_optimum(**common)
+            best = searched[key]
             tag = f"{cls}_{bounds}"
             out.update({f"J_{tag}": best.J, f"theta_deg_{tag}": best.theta_deg,
                         f"B_{tag}": best.B.tolist(), f"boundary_{tag}": bool(best.boundary)})
