@@ -76,3 +76,49 @@ def test_disturbance_rejection_matches_the_loop_without_delay():
                   [0, 1, 0, -np.exp(-s0 * T2), 0]], dtype=complex)
     x = np.linalg.solve(A, np.array([0, 0, 1, 0, 0], dtype=complex))
     assert disturbance_rejection(M, Ze0, Ym0, s0, T1, T2) == pytest.approx(x[4], rel=1e-12)
+
+
+def _plain_cost(M, prep):
+    """The factorised error of ``cost_from`` as the plain numpy expression (fresh temporaries)."""
+    m11, m12, m21, m22 = (M[..., i, j][..., None] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    a, b, c, d = m12 * m21, m11 * m22, m11 * m21, m12 * m22
+    zr, zi, z2r, z2i, er, ei, qr, qi, weight = prep.parts
+    nr, ni = c + (a + b) * zr + d * z2r, (a + b) * zi + d * z2i
+    dr, di = a * er - b + d * qr, a * ei + d * qi
+    return ((nr * nr + ni * ni) / (dr * dr + di * di)) @ weight
+
+
+def _peak_bytes(f):
+    """The most memory traced while ``f()`` runs (numpy reports its buffers to tracemalloc)."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        f()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_cost_kernel_reuses_its_workspace_and_keeps_the_bits():
+    """``cost_from`` on the thread's workspace: the same bits as the plain expression (it runs
+    the same IEEE operations in the same order, in place: tolerance zero). After a first
+    evaluation it allocates nothing of the grid's size: what tracemalloc sees is at most numpy's
+    own iterator buffers of a broadcasting ufunc (two of ``np.getbufsize()`` doubles, whatever
+    the grid), where the plain expression allocates several blocks of candidates x points."""
+    from orchestrator.analysis.cost import BLOCK_POINTS, cost_from, prepare
+
+    rng = np.random.default_rng(3)
+    stack = rng.normal(size=(100, 2, 2))
+    ufunc_buffers = 2 * np.getbufsize() * 8 + 4096
+    for n in (1000, 8000):                          # blocks of 32 and of 4 candidates
+        prep = prepare(ENV5, Grid("linear", -100.0, 100.0, n), 0.02)
+        step = BLOCK_POINTS // prep.Ze.size
+        plain = lambda: np.concatenate([_plain_cost(stack[i:i + step], prep)  # noqa: E731
+                                        for i in range(0, len(stack), step)])
+        assert np.array_equal(cost_from(stack, prep), plain())
+        assert cost_from(stack[7], prep) == _plain_cost(stack[7], prep)  # one M: a vector dot
+        block = step * prep.Ze.size * 8
+        assert _peak_bytes(plain) > 2 * block                            # what is avoided
+        assert _peak_bytes(lambda: cost_from(stack, prep)) <= ufunc_buffers
+        assert _peak_bytes(lambda: cost_from(stack[7], prep)) <= ufunc_buffers

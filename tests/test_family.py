@@ -418,3 +418,28 @@ def test_empty_family_is_a_clear_error(tmp_path):
     result = CliRunner().invoke(main, ["optimize", str(ROOT / "configs" / "variants" / "eye_pd.toml"),
                                        "--class", "family", "--out", str(tmp_path)])
     assert result.exit_code == 2 and "family is empty" in result.output and "Traceback" not in result.output
+
+
+def test_batch_cost_allocates_nothing_of_the_grid_size():
+    """After a first call, :class:`BatchCost` evaluates stacks and single ``M`` on the thread's
+    workspace: tracemalloc (numpy reports its buffers to it) sees at most numpy's own iterator
+    buffers of a ufunc on strided halves (two of ``np.getbufsize()`` doubles, whatever the grid),
+    against one block's product of 2 x 16384 doubles (two of them per block before); and
+    the values do not change between calls (the workspace's old contents do not leak into a
+    result: tolerance zero)."""
+    import tracemalloc
+
+    env = make_environment("SpringDamper", {"k": 500.0, "b": 20.0})
+    qc = BatchCost(prepare(env, Grid("linear", -100.0, 100.0, 1000), 0.02))
+    M = np.random.default_rng(5).normal(size=(70, 2, 2))
+    first, one = qc(M), qc.one(*M[3].ravel())
+    peaks = []
+    for f in (lambda: qc(M), lambda: qc.one(*M[3].ravel())):
+        tracemalloc.start()
+        try:
+            value = f()
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+        assert np.array_equal(value, first if np.ndim(value) else one)
+    assert max(peaks) <= 2 * np.getbufsize() * 8 + 4096 < 2 * family.BLOCK_POINTS * 8, peaks

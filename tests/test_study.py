@@ -128,6 +128,49 @@ def test_local_cluster_matches_serial_loop(tmp_path):
     assert frame.pair.tolist() == [[k, b] for k, b in expected]      # JSON column decoded
 
 
+MB_DOUBLES = 1 << 17                 # 1 MiB of doubles: 256 pages of 4 kB
+
+
+def malloc_faults(repeat=50):
+    """Minor page faults of ``repeat`` 1 MiB temporaries (allocated, written, freed) in this
+    process, and its glibc malloc variables."""
+    import resource
+
+    from orchestrator.study.allocator import WORKER_MALLOC
+
+    np.ones(MB_DOUBLES)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(repeat):
+        np.ones(MB_DOUBLES)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+    return faults, {name: os.environ.get(name) for name in WORKER_MALLOC}
+
+
+def test_local_workers_keep_large_temporaries_on_the_heap():
+    """A local study worker reuses the heap for repeated 1 MiB temporaries: far fewer than one
+    page fault per page (a fresh mmap per temporary: 256 each), which is what a process started
+    as Dask's nanny starts it (MALLOC_TRIM_THRESHOLD_=65536) pays, measured here too."""
+    import subprocess
+    import sys
+
+    from orchestrator.study.allocator import WORKER_MALLOC
+    from orchestrator.study.execute import local_cluster
+
+    client, cluster = local_cluster(1, 1, True)
+    try:
+        faults, variables = next(iter(client.run(malloc_faults).values()))
+    finally:
+        client.close()
+        cluster.close()
+    assert variables == WORKER_MALLOC
+    assert faults < 50 * 256 / 10
+    env = {k: v for k, v in os.environ.items() if k not in WORKER_MALLOC}
+    dask_like = subprocess.run([sys.executable, "-c", f"import {MODULE}; print({MODULE}.malloc_faults()[0])"],
+                               env={**env, "MALLOC_TRIM_THRESHOLD_": "65536"}, cwd=TESTS,
+                               capture_output=True, text=True, check=True)
+    assert int(dask_like.stdout) > 50 * 256 / 2
+
+
 def test_failing_point_is_recorded_and_others_complete(tmp_path):
     task = f'kind = "python"\nfunction = "{MODULE}:wavy"\nfail_at = [[11.0, 1050.0]]'
     study = load_study(write_study(tmp_path, n=3, task=task))
