@@ -11,15 +11,16 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .config import ConfigError, Document, load_document
+from .graph import scattering_pairs
 from .paths import fmus_dir
-from .spec import component_names, load_spec, violation
+from .spec import component_names, depends_for, load_spec, violation
 
 SIMULATION_KEYS = ("start", "stop", "step", "method", "loop_tolerance", "loop_max_iterations",
-                   "divergence_bound")
+                   "divergence_bound", "substeps")
 #: The top-level keys of a system config and the keys of its small tables (grid, optimize and
 #: environment_family are read by orchestrator.case; experiment by orchestrator.experiment,
 #: which checks the keys of each of its ``[[experiment.design]]`` entries; compare by
@@ -33,9 +34,10 @@ TOP_LEVEL_KEYS = ("simulation", "components", "connections", "record", "output",
 #: a limit in its ``[limits]`` table (docs/orchestrator.md, "Limits"). ``steps``: communication
 #: steps of a run; ``record_mb``: the recorded rows in memory (MB); ``cost_points``: grid
 #: frequencies x environment family members the cost ``J`` is evaluated at; ``swarm_evaluations``:
-#: ``optimize.swarm x iterations x restarts``.
+#: ``optimize.swarm x iterations x restarts``; ``substeps``: the substeps of a multi-rate run's
+#: fastest instance, ``steps x n`` (``[simulation.substeps]``).
 LIMITS = {"steps": 10_000_000, "record_mb": 4_000, "cost_points": 1_000_000,
-          "swarm_evaluations": 1_000_000}
+          "swarm_evaluations": 1_000_000, "substeps": 10_000_000}
 TABLE_KEYS = {"record": ("signals",), "output": ("dir",), "export": ("inputs", "outputs", "parameters"),
               "grid": ("kind", "w_min", "w_max", "n"),
               "optimize": ("class", "bounds", "b_max", "seed", "swarm", "iterations", "restarts"),
@@ -202,6 +204,10 @@ class System:
     warnings: list = field(default_factory=list)
     divergence_bound: float = DIVERGENCE_BOUND
     export: Export | None = None
+    #: ``[simulation.substeps]``: the fast groups, each ``(n, instance names in config order)``,
+    #: stepped at ``step / n`` between the communication points (docs/orchestrator.md,
+    #: "Multi-rate plans"); empty: every instance at ``step``.
+    fast_groups: list = field(default_factory=list)
 
     @property
     def sources(self) -> dict:
@@ -222,6 +228,19 @@ def _interface_from_spec(name: str) -> Interface:
                           v.min, v.max, v.min_exclusive)
              for v in spec.variables}
     return Interface(spec.name, ports)
+
+
+def _instance_interface(interface: Interface, builtin: str, values: dict) -> Interface:
+    """A shipped component's interface with each output's direct dependencies at the instance's
+    parameter values (``depends_when`` of its spec, :func:`orchestrator.spec.depends_for`): e.g.
+    the HSI's motion outputs depend on no input in scheme zoh, which takes the operator side out
+    of the algebraic loop."""
+    spec = load_spec(builtin)
+    ports = dict(interface.ports)
+    for v in spec.of("output"):
+        if v.depends_when:
+            ports[v.name] = replace(ports[v.name], depends=depends_for(spec, v, values))
+    return Interface(interface.model, ports)
 
 
 def _interface_from_fmu(path: Path) -> Interface:
@@ -353,6 +372,8 @@ def _components(doc: Document) -> dict:
                                 f"use one of its parameters: "
                                 f"{', '.join(p.name for p in interface.of('parameter'))}.")
             values[pname] = _check_value(doc, pkey, settable[pname], value, interface.model)
+        if builtin:
+            interface = _instance_interface(interface, builtin, values)
         components[name] = Component(name, body["fmu"], path, interface, values, builtin)
     return components
 
@@ -454,6 +475,57 @@ def _simulation(doc: Document) -> tuple:
     return start, stop, step, n_steps, method, tolerance, max_iterations, bound
 
 
+def _fast_groups(doc: Document, components: dict, connections: list, n_steps: int,
+                 method: str) -> list:
+    """``[simulation.substeps]`` (``instance = n``) as fast groups ``(n, names)``: the instances
+    of one ``n > 1`` that are connected to each other (directly or through each other), in
+    config order. Connected instances with two different ``n > 1`` are refused: each group
+    runs its substeps on its own, so they would have no common substep to exchange at."""
+    table = doc.table("simulation.substeps")
+    if not table:
+        return []
+    if method == "jacobi":
+        raise doc.error("simulation.method = \"jacobi\" has no multi-rate plan (its point reads every "
+                        "output before setting any input; a substep would not be consistent).",
+                        "simulation.substeps", "use method = \"gauss-seidel\" (the default), or "
+                        "remove [simulation.substeps].")
+    rate = {}
+    for name in table:
+        key = f"simulation.substeps.{name}"
+        if name not in components:
+            raise doc.error(f"unknown instance {name!r}.", key,
+                            f"name an instance of the config: {', '.join(components)}.")
+        rate[name] = doc.number(key, integer=True, minimum=1)
+        doc.within_limit("substeps", LIMITS["substeps"], n_steps * rate[name], key,
+                         f"the substeps of {name}, (stop - start) / step x {rate[name]}",
+                         "use a smaller n, a shorter run or a longer simulation.step")
+    fast = {name: n for name, n in rate.items() if n > 1}
+    neighbours = {name: set() for name in fast}
+    for c in connections:
+        a, b = c.source[0], c.target[0]
+        if a in fast and b in fast and a != b:
+            if fast[a] != fast[b]:
+                raise doc.error(f"{b} (n = {fast[b]}) and {a} (n = {fast[a]}) are connected "
+                                f"({c.text!r}) but substepped at different rates.",
+                                f"simulation.substeps.{b}",
+                                f"give connected instances the same n (e.g. {b} = {fast[a]}): a "
+                                "fast group is stepped together, at one substep.")
+            neighbours[a].add(b)
+            neighbours[b].add(a)
+    groups, seen = [], set()
+    for name in components:
+        if name not in fast or name in seen:
+            continue
+        members, stack = {name}, [name]
+        while stack:
+            for other in neighbours[stack.pop()] - members:
+                members.add(other)
+                stack.append(other)
+        seen |= members
+        groups.append((fast[name], tuple(n for n in components if n in members)))
+    return groups
+
+
 def _record(doc: Document, components: dict, connections: list) -> list:
     signals = doc.get("record.signals")
     if signals is None:
@@ -481,22 +553,6 @@ def _record(doc: Document, components: dict, connections: list) -> list:
         if (inst, var) not in record:
             record.append((inst, var))
     return record
-
-
-def scattering_pairs(components: dict, connections: list) -> list:
-    """``(left, right)`` Components: each ScatteringLeft and a ScatteringRight it talks to
-    (connected directly or through one instance, the channel)."""
-    feeds = {}
-    for c in connections:
-        feeds.setdefault(c.source[0], set()).add(c.target[0])
-    pairs = []
-    for left in (c for c in components.values() if c.builtin == "ScatteringLeft"):
-        reach = set(feeds.get(left.name, ()))
-        for middle in list(reach):
-            reach |= feeds.get(middle, set())
-        pairs += [(left, components[n]) for n in sorted(reach)
-                  if components[n].builtin == "ScatteringRight"]
-    return pairs
 
 
 def _check_scattering_pairs(doc: Document, components: dict, connections: list):
@@ -604,6 +660,11 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
             if kind.causality != "parameter":
                 raise doc.error(f"{i}.{v} is an {kind.causality}, not a parameter.", key,
                                 "expose parameters only (free inputs are the system's inputs).")
+            if v in _structural_parameters(components[i]):
+                raise doc.error(f"{i}.{v} decides which outputs of {i} depend directly on its "
+                                "inputs, so the algebraic loops the system FMU's plan solves: an "
+                                "importer cannot change it.", key,
+                                f"leave it out of [export] parameters and set it in [components.{i}].")
         if len({k.type for k in kinds}) > 1:
             raise doc.error(f"{', '.join(targets)} have different types.", key,
                             "group parameters of one type.")
@@ -629,6 +690,14 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
             raise doc.error(f"{name!r} names two variables of the system FMU.", "export",
                             "give each exposed parameter a name of its own.")
     return Export(inputs, outputs, parameters)
+
+
+def _structural_parameters(component) -> set:
+    """The parameters of a shipped component's ``depends_when`` rules (none for an FMU file)."""
+    if not component.builtin:
+        return set()
+    return {name for v in load_spec(component.builtin).of("output") for when, _ in v.depends_when
+            for name in when}
 
 
 def _lanes_carried(component, output: str, unit: str | None) -> tuple:
@@ -728,7 +797,8 @@ def system_from_document(doc: Document) -> System:
         raise doc.error("must be a path string.", "output.dir", 'write dir = "out/section5".')
     system = System(doc, components, connections, start, stop, step, n_steps, method, tolerance,
                     max_iterations, record, Path(out) if out else None, divergence_bound=bound,
-                    export=_export(doc, components, connections, record))
+                    export=_export(doc, components, connections, record),
+                    fast_groups=_fast_groups(doc, components, connections, n_steps, method))
     _check_record_size(doc, system)
     connected = {c.target for c in connections}
     for comp in components.values():
