@@ -5,6 +5,9 @@ loop solved at every point) with every connected signal recorded, through
 
 - the compiled master (:func:`orchestrator.engine.run_plan`), with recording and, for
   reference, without (an empty record list);
+- the one-pass floor: the same plan with every algebraic loop evaluated once per point and
+  accepted as it is (no Newton step, no Jacobian: the FMI calls of one Gauss-Seidel pass; the
+  run is not the co-simulation), with the FMI calls per step of both;
 - the Python reference master (:func:`orchestrator.master.run`): a plain Python loop over the
   same FMUs through fmpy's ctypes bindings,
 
@@ -17,7 +20,7 @@ not the instantiation); the figure reported is the median over the repetitions.
 Usage::
 
     python benchmarks/bench_master.py [CONFIG] [--repeat N] [--python-repeat N] [--substeps N]
-                                      [--json FILE]
+                                      [--set KEY=VALUE ...] [--single-rate] [--json FILE]
 
 The figures and this command are in ``docs/performance.md`` (section "Master speed").
 """
@@ -51,13 +54,57 @@ from orchestrator.system import ConfigWarning, system_from_document  # noqa: E40
 from orchestrator.paths import CONFIGS_DIR  # noqa: E402
 
 
-def plan_of(config: Path, overrides=()):
-    """The config's plan with every connected signal recorded (``[record]`` dropped)."""
+def plan_of(config: Path, overrides=(), single_rate: bool = False):
+    """The config's plan with every connected signal recorded (``[record]`` dropped; with
+    ``single_rate`` also ``[simulation.substeps]``: every instance at the step)."""
     doc = load_document(config, overrides)
     doc.data.pop("record", None)
+    if single_rate:
+        doc.data.get("simulation", {}).pop("substeps", None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConfigWarning)
         return make_plan(system_from_document(doc))
+
+
+def one_pass(plan):
+    """The floor of FMI calls per step: ``plan`` with every algebraic loop evaluated once per
+    point at its last accepted tears and accepted as it is (tolerance infinite: no Newton
+    step, no Jacobian; the tears keep their start values, so the run is not the co-simulation,
+    only its calls: one Gauss-Seidel pass over the same operations and FMUs)."""
+    from dataclasses import replace
+
+    from orchestrator.plan import SolveLoop
+
+    plan.point = [replace(op, tolerance=float("inf")) if isinstance(op, SolveLoop) else op
+                  for op in plan.point]
+    return plan
+
+
+def calls_per_step(plan, trace) -> float:
+    """FMI calls per communication step of a run of ``plan``: the Get/Set and fmi2DoStep calls
+    of the point and of the fast groups' sub-points and substeps, each loop's calls once per
+    evaluation (once per run of the loop, once per Newton iteration, ``m`` per Jacobian; from
+    the trace's loop statistics)."""
+    from orchestrator.plan import SolveLoop
+
+    stats = {tuple(loop["signals"]): loop for loop in trace.stats["loops"]}
+    points, steps = plan.n_steps + 1, plan.n_steps
+
+    def ops(sequence, runs):
+        calls = 0
+        for op in sequence:
+            if isinstance(op, SolveLoop):
+                loop = stats[tuple(op.signals)]
+                evaluations = runs + loop["newton_iterations"] + loop["jacobians"] * len(op.unknowns)
+                calls += len(op.ops) * evaluations
+            else:
+                calls += runs
+        return calls
+
+    calls = ops(plan.point, points) + steps * len(plan.do_step)
+    for group in plan.groups:
+        calls += ops(group.point, steps * (group.n - 1)) + steps * group.n * len(group.do_step)
+    return calls / steps
 
 
 def timed(plan, runner, repeat: int) -> tuple[list, object]:
@@ -82,21 +129,29 @@ def main(argv=None) -> dict:
     parser.add_argument("--python-repeat", type=int, default=3, help="Python runs (default 3)")
     parser.add_argument("--substeps", type=int, default=10,
                         help="n of the multi-rate case, human and hsi at step/n (default 10; 0: skip)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config value (as telecosim run --set)")
+    parser.add_argument("--single-rate", action="store_true",
+                        help="drop the config's [simulation.substeps] (every instance at the step)")
     parser.add_argument("--json", type=Path, help="also write the figures to this file")
     args = parser.parse_args(argv)
 
     build_all()
     build_engine()
-    plan = plan_of(Path(args.config))
-    bare_plan = plan_of(Path(args.config))
+    plan = plan_of(Path(args.config), args.set, args.single_rate)
+    bare_plan = plan_of(Path(args.config), args.set, args.single_rate)
     bare_plan.record = np.empty(0, dtype=np.int64)
     bare_plan.record_names, bare_plan.record_units = [], []
+    floor_plan = one_pass(plan_of(Path(args.config), args.set, args.single_rate))
     timed(plan, run_plan, 3)  # warm-up, untimed: the first runs pay lazy binding, cold caches
-    compiled, bare, trace_c = [], [], None
-    for _ in range(args.repeat):  # interleaved, so both see the same machine
+    timed(floor_plan, run_plan, 1)
+    compiled, bare, floor, trace_c, trace_f = [], [], [], None, None
+    for _ in range(args.repeat):  # interleaved, so all see the same machine
         rate, trace_c = timed(plan, run_plan, 1)
         compiled += rate
         bare += timed(bare_plan, run_plan, 1)[0]
+        rate, trace_f = timed(floor_plan, run_plan, 1)
+        floor += rate
     python, trace_p = timed(plan, python_run, args.python_repeat)
     identical = trace_c.data.tobytes() == trace_p.data.tobytes()
 
@@ -107,6 +162,11 @@ def main(argv=None) -> dict:
         "compiled_steps_per_s": statistics.median(compiled),
         "compiled_best_steps_per_s": max(compiled),
         "compiled_no_record_steps_per_s": statistics.median(bare),
+        "one_pass_steps_per_s": statistics.median(floor),
+        "floor_ratio": statistics.median(floor) / statistics.median(compiled),
+        "calls_per_step": calls_per_step(plan, trace_c),
+        "one_pass_calls_per_step": calls_per_step(floor_plan, trace_f),
+        "single_rate": args.single_rate, "overrides": args.set,
         "python_steps_per_s": statistics.median(python),
         "ratio": statistics.median(compiled) / statistics.median(python),
         "bit_identical": identical,
@@ -123,12 +183,16 @@ def main(argv=None) -> dict:
     print(f"compiled        {result['compiled_steps_per_s']:>12,.0f} steps/s (median of {args.repeat}; "
           f"best {result['compiled_best_steps_per_s']:,.0f})")
     print(f"compiled, no record {result['compiled_no_record_steps_per_s']:>8,.0f} steps/s")
+    print(f"one-pass floor  {result['one_pass_steps_per_s']:>12,.0f} steps/s (each loop evaluated once, "
+          f"no solving): {result['floor_ratio']:.2f} x the compiled master; FMI calls per step "
+          f"{result['calls_per_step']:.2f} against {result['one_pass_calls_per_step']:.2f}")
     print(f"python master   {result['python_steps_per_s']:>12,.0f} steps/s (median of {args.python_repeat})")
     print(f"ratio           {result['ratio']:>12,.1f} x")
     print(f"bit-identical   {identical}")
     if args.substeps:
         n = args.substeps
-        multi = plan_of(Path(args.config), [f"simulation.substeps.human={n}", f"simulation.substeps.hsi={n}"])
+        multi = plan_of(Path(args.config), [*args.set, f"simulation.substeps.human={n}",
+                                            f"simulation.substeps.hsi={n}"])
         timed(multi, run_plan, 3)  # warm-up
         rates, trace_m = timed(multi, run_plan, args.repeat)
         slow, trace_mp = timed(multi, python_run, args.python_repeat)
