@@ -7,7 +7,7 @@ Side by side in one run, on the same machine one after the other:
 2. ``dask defaults``: the whole study on a plain :class:`distributed.LocalCluster` of
    ``--workers`` processes, whose nannies start the workers with Dask's
    ``MALLOC_TRIM_THRESHOLD_=65536`` (what telecosim did before its allocator set-up).
-3. ``telecosim``: the same on :func:`orchestrator.study.execute.local_cluster` (the workers'
+3. ``telecosim``: the same on :func:`orchestrator.study.cluster.local_cluster` (the workers'
    allocator set-up of :mod:`orchestrator.study.allocator`), as ``telecosim study`` runs.
 
 For each: points per second (wall time of :func:`orchestrator.study.run_study` on the running
@@ -82,7 +82,10 @@ def on_cluster(path: Path, setup: str, workers: int, out: Path) -> dict:
     """The whole study on a local cluster started with ``setup`` (``dask`` or ``telecosim``)."""
     from distributed import Client, LocalCluster
 
-    from orchestrator.study.execute import local_cluster
+    try:
+        from orchestrator.study.cluster import local_cluster
+    except ImportError:  # a checkout from before orchestrator/study/cluster.py (PYTHONPATH)
+        from orchestrator.study.execute import local_cluster
 
     if setup == "dask":
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

@@ -154,7 +154,7 @@ def test_local_workers_keep_large_temporaries_on_the_heap():
     import sys
 
     from orchestrator.study.allocator import WORKER_MALLOC
-    from orchestrator.study.execute import local_cluster
+    from orchestrator.study.cluster import local_cluster
 
     client, cluster = local_cluster(1, 1, True)
     try:
@@ -342,9 +342,9 @@ kind = "python"
 
 
 def test_unreachable_scheduler_leaves_no_store(tmp_path, monkeypatch):
-    from orchestrator.study import execute
+    from orchestrator.study import cluster
 
-    monkeypatch.setattr(execute, "CONNECT_TIMEOUT", 2.0)   # nothing listens there: fail fast
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 2.0)   # nothing listens there: fail fast
     study = load_study(write_study(tmp_path, n=2))
     with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
         run_study(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", progress=False)
