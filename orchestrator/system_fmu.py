@@ -41,6 +41,7 @@ from urllib.parse import quote
 from .build import (CFLAGS, COMMON_DIR, FMI_HEADER_FILES, FMI_HEADERS, BuildError, build_component,
                     compiler_flags, run_compiler)
 from .config import ConfigError
+from .outputs import refuse_replacing_archive
 from .engine import Tables
 from .graph import feedthrough_graph
 from .plan import PERTURBATION, STALL_RATIO, make_plan
@@ -190,7 +191,7 @@ def _fmu_files(path: Path) -> dict:
     return keep
 
 
-def export_fmu(config, target, overrides=()) -> Path:
+def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
     """Write a system config as one FMI 2.0 co-simulation FMU.
 
     Parameters
@@ -199,9 +200,12 @@ def export_fmu(config, target, overrides=()) -> Path:
         The system config (TOML), validated first (:func:`orchestrator.system.load_system`);
         its ``[export]`` table gives the FMU's interface.
     target : str or Path
-        The ``.fmu`` file to write (replaced when it exists).
+        The ``.fmu`` file to write; one that exists is replaced when telecosim exported it
+        (it holds ``resources/system.plan``) or with ``force``.
     overrides : iterable of str
         ``DOTTED.PATH=VALUE`` overrides, applied before the export.
+    force : bool
+        Replace ``target`` whatever it is.
 
     Returns
     -------
@@ -219,6 +223,7 @@ def export_fmu(config, target, overrides=()) -> Path:
 
     system = load_system(config, overrides)
     target = Path(target)
+    refuse_replacing_archive(target, "resources/system.plan", b"", force, system.doc.path)
     stem = Path(str(config)).stem
     model = _identifier(stem)
     system = replace(system, record=[p.targets[0] for p in system.export.outputs])
@@ -271,6 +276,7 @@ def export_fmu(config, target, overrides=()) -> Path:
         description = model_description(spec, c_files)
         target.parent.mkdir(parents=True, exist_ok=True)
         partial = target.with_name(target.name + ".part")
+        partial.unlink(missing_ok=True)  # (a link planted there: removed, its target untouched)
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("modelDescription.xml", description)
             archive.write(binary, f"binaries/linux64/{model}.so")
