@@ -154,7 +154,7 @@ def load_spec(name_or_path: str | Path) -> Spec:
     Each file is parsed once per process (the shipped components do not change while
     telecosim runs); treat the result as read-only."""
     if isinstance(name_or_path, str) and name_or_path in _component_names():
-        return _parse_spec((COMPONENTS_DIR / name_or_path / "spec.toml").resolve())
+        return _shipped_spec(name_or_path)
     path = Path(name_or_path)
     if not path.suffix:
         path = COMPONENTS_DIR / str(name_or_path) / "spec.toml"
@@ -170,6 +170,13 @@ def assign_value_references(variables: list) -> list:
         variable.vr = counters[base_type(variable.type)]
         counters[base_type(variable.type)] += 1
     return variables
+
+
+@functools.cache
+def _shipped_spec(name: str) -> Spec:
+    """A shipped component's spec by name (its path resolved once: a study resolves every
+    component of every point)."""
+    return _parse_spec((COMPONENTS_DIR / name / "spec.toml").resolve())
 
 
 @functools.cache

@@ -8,6 +8,8 @@ the resulting :class:`System` into what the masters execute.
 
 from __future__ import annotations
 
+import functools
+
 import math
 import re
 import warnings
@@ -231,7 +233,10 @@ class System:
 
 # ---------------------------------------------------------------- interfaces
 
+@functools.cache
 def _interface_from_spec(name: str) -> Interface:
+    """A shipped component's interface (built once per process; read-only: instances that
+    narrow it, :func:`_instance_interface`, copy its ports)."""
     spec = load_spec(name)
     ports = {v.name: Port(v.name, v.type, v.causality, v.unit, v.vr, v.start,
                           tuple(v.depends) if v.causality == "output" else None,

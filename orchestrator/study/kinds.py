@@ -57,7 +57,9 @@ def _case(config, path=None):
     from ..case import load_case
 
     text = path.read_text(encoding="utf-8") if path else ""
-    return load_case(Document(data=config, path=path, text=text))
+    # a point's case needs no [checks]: the study validated the base's once when it was read
+    data = {key: value for key, value in config.items() if key != "checks"}
+    return load_case(Document(data=data, path=path, text=text))
 
 
 def _supply(case, method):
