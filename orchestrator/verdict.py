@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .analysis.impedance import displayed_impedance, static_stiffness
+from .analysis.plot import finish_impedances
 from .case import load_case
 from .showcase import Design, designs
 from .simulate import load, simulate
@@ -161,22 +162,9 @@ class Verdict:
             if felt.Zh_cosim is not None:
                 ax_mag.loglog(self.w, np.abs(felt.Zh_cosim), "o", color=color, mfc="none")
                 ax_ph.semilogx(self.w, np.degrees(np.angle(felt.Zh_cosim)), "o", color=color, mfc="none")
-        ax_mag.loglog(w, np.abs(Ze), "k--", lw=1.2, label=f"Z_e: {self.environment}")
-        ax_ph.semilogx(w, np.degrees(np.angle(Ze)), "k--", lw=1.2)
-        ax_mag.set_ylabel("|Z| (N s/m)")
-        ax_ph.set_ylabel("phase (deg)")
-        ax_ph.set_xlabel("w (rad/s)")
-        ax_mag.set_title(f"Z_h (eq. 7: lines; co-simulated: circles) against Z_e, "
-                         f"T = {self.T * 1e3:g} ms round trip", fontsize=9)
-        for ax in (ax_mag, ax_ph):
-            ax.grid(True, which="both", alpha=0.3)
-        fig.legend(*ax_mag.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7)
-        fig.tight_layout(rect=(0, 0.1, 1, 1))
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        return path
+        return finish_impedances(fig, ax_mag, ax_ph, w, Ze, f"Z_e: {self.environment}",
+                                 f"Z_h (eq. 7: lines; co-simulated: circles) against Z_e, "
+                                 f"T = {self.T * 1e3:g} ms round trip", path)
 
 
 def _table_frequencies(system, band) -> tuple:

@@ -69,13 +69,30 @@ def plot_family_curve(path: Path, curve, delta_e: float, best=None, title: str =
     return _save(fig, path)
 
 
-def _save(fig, path) -> Path:
-    """Lay out, write ``fig`` as a PNG at ``path`` (its folder created) and close it."""
+def _save(fig, path, rect=None) -> Path:
+    """Lay out (within ``rect`` when given), write ``fig`` as a PNG at ``path`` (its folder
+    created) and close it."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
+    fig.tight_layout(**({"rect": rect} if rect is not None else {}))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def finish_impedances(fig, ax_mag, ax_ph, w, Ze, label: str, title: str, path, bottom: float = 0.1) -> Path:
+    """Finish Bode axes of displayed impedances: ``Z_e`` dashed (``label``), the axis labels,
+    the grid, the title, the legend below the axes, and save (:func:`_save`)."""
+    ax_mag.loglog(w, np.abs(Ze), "k--", lw=1.2, label=label)
+    ax_ph.semilogx(w, np.degrees(np.angle(Ze)), "k--", lw=1.2)
+    ax_mag.set_ylabel("|Z| (N s/m)")
+    ax_ph.set_ylabel("phase (deg)")
+    ax_ph.set_xlabel("w (rad/s)")
+    ax_mag.set_title(title, fontsize=9)
+    for ax in (ax_mag, ax_ph):
+        ax.grid(True, which="both", alpha=0.3)
+    # below the axes (a legend placed "best" searched every point: about 1 s per figure)
+    fig.legend(*ax_mag.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7)
+    return _save(fig, path, rect=(0, bottom, 1, 1))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis.plot import finish_impedances
 from .measures import peak_band
 
 #: Frequencies per curve.
@@ -37,23 +38,9 @@ def bode(path: Path, result) -> Path:
         label = f"{design.name}: {design.description}, J = {design.frequency['J']:.4g}"
         ax_mag.loglog(w, np.abs(Zh), style, color=color, lw=width, label=label)
         ax_ph.semilogx(w, np.degrees(np.angle(Zh)), style, color=color, lw=width)
-    ax_mag.loglog(w, np.abs(Ze), "k--", lw=1.2, label="Z_e, the environment")
-    ax_ph.semilogx(w, np.degrees(np.angle(Ze)), "k--", lw=1.2)
-    ax_mag.set_ylabel("|Z| (N s/m)")
-    ax_ph.set_ylabel("phase (deg)")
-    ax_ph.set_xlabel("w (rad/s)")
-    ax_mag.set_title(f"{result.name}: Z_h of every design against Z_e, T = {loop.case.T * 1e3:g} ms "
-                     f"round trip (Nyquist of h = {loop.h * 1e3:g} ms at the right)", fontsize=9)
-    for ax in (ax_mag, ax_ph):
-        ax.grid(True, which="both", alpha=0.3)
-    # below the axes (a legend placed "best" searched every point: about 1 s per figure)
-    fig.legend(*ax_mag.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7)
-    fig.tight_layout(rect=(0, 0.12, 1, 1))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return finish_impedances(fig, ax_mag, ax_ph, w, Ze, "Z_e, the environment",
+                             f"{result.name}: Z_h of every design against Z_e, T = {loop.case.T * 1e3:g} ms "
+                             f"round trip (Nyquist of h = {loop.h * 1e3:g} ms at the right)", path, bottom=0.12)
 
 
 def write(directory: Path, report) -> list:
