@@ -18,6 +18,7 @@ import os
 from dataclasses import dataclass
 
 from ..config import ConfigError
+from .allocator import worker_allocator
 
 #: Seconds to wait for the first worker of an existing scheduler.
 WORKER_TIMEOUT = 120.0
@@ -191,6 +192,7 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, proce
         ``HOST:PORT`` of the dashboard (default :data:`LOCAL_DASHBOARD`, this machine only;
         ``:8787`` would serve every interface).
 
+    Worker processes start with the allocator set-up of :mod:`orchestrator.study.allocator`.
     Close both when done (``client.close(); cluster.close()``). Another client can join the same
     cluster at ``cluster.scheduler_address`` (e.g. ``run_study(..., scheduler=address)``).
     A Ctrl-C while the workers start is raised (``KeyboardInterrupt``) once they are up, after
@@ -203,7 +205,8 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, proce
     cluster = None
     try:
         # (workers as threads: no process to spawn, Ctrl-C goes to this thread as usual)
-        with _interrupts_held() if processes else contextlib.nullcontext([]) as interrupted:
+        with (_interrupts_held() if processes else contextlib.nullcontext([])) as interrupted, \
+                worker_allocator():
             if log:
                 log(f"starting a local cluster of {n} workers")
             try:

@@ -21,8 +21,8 @@ co-simulation only through their public APIs (:func:`orchestrator.case.load_case
     ``B_C_V`` (2x2), ``boundary_C_V`` (``family``: also ``c_family_V``; ``wave``: ``J_wave``,
     ``theta_deg_wave``, ``B_wave``, ``boundary_wave`` and ``impedance_wave``, its ``b``); with
     swarm runs also ``Jswarm_best_C_V``, ``Jswarm_worst_C_V``,
-    ``Jswarm_spread_C_V = (worst - best) / J_C_V`` and ``Jswarm_gap_C_V = best / J_C_V - 1``. Always ``delta_e``, ``eps_e`` and ``round_trip``
-    (the delay ``T = T1 + T2``, s).
+    ``Jswarm_spread_C_V = (worst - best) / J_C_V`` and ``Jswarm_gap_C_V = best / J_C_V - 1``.
+    Always ``delta_e``, ``eps_e`` and ``round_trip`` (the delay ``T = T1 + T2``, s).
 ``evaluate_cost``
     Options: ``M`` (2x2, optional; default: the config's own ``B`` with ``theta`` from eq. 4
     unless the config fixes it). Outputs ``J``, ``theta_deg`` (when ``M`` is not given), ``M``,
@@ -63,7 +63,9 @@ def _case(config, path=None):
     from ..case import load_case
 
     text = path.read_text(encoding="utf-8") if path else ""
-    return load_case(Document(data=config, path=path, text=text))
+    # a point's case needs no [checks]: the study validated the base's once when it was read
+    data = {key: value for key, value in config.items() if key != "checks"}
+    return load_case(Document(data=data, path=path, text=text))
 
 
 def _supply(case, method):
@@ -75,13 +77,15 @@ def _supply(case, method):
 
 def optimize(config, point, seed, options):
     """Certified optimum of ``B`` per class and bounds at one point (and the swarm's spread)."""
+    from ..analysis.cost import prepare
     from ..optimize import certified_optimum, family_optimum, swarm_optimum, wave_optimum
 
     case = _case(config)
     settings = case.optimize
     supply = _supply(case, options.get("supply", "sweep"))
+    prepared = prepare(case.env, case.grid, case.T)     # once for every class and bounds
     out = {"delta_e": supply[0], "eps_e": supply[1], "round_trip": case.T}
-    run = 0
+    run, searched = 0, {}
 
     def store(tag, best):
         out.update({f"J_{tag}": best.J, f"theta_deg_{tag}": best.theta_deg,
@@ -101,8 +105,12 @@ def optimize(config, point, seed, options):
                 out[f"c_{tag}"] = best.c
                 continue
             common = dict(env=case.env, T=case.T, cls=cls, bounds=bounds, b_max=settings["b_max"],
-                          grid=case.grid, supply=supply)
-            best = certified_optimum(**common)
+                          grid=case.grid, supply=supply, prepared=prepared)
+            # the bounds restrict off-diagonal entries only: one search serves diagonal B of both
+            key = cls if cls == "diagonal" else (cls, bounds)
+            if key not in searched:
+                searched[key] = certified_optimum(**common)
+            best = searched[key]
             store(tag, best)
             runs = int(options.get("swarm_runs", 0))
             if runs:
