@@ -125,6 +125,14 @@ def config_hash(system: System) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def build_shipped(system) -> None:
+    """Build (only where the sources changed) the FMUs of the system's shipped components."""
+    from .build import build_component
+
+    for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
+        build_component(name)
+
+
 def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | None = None,
              build: bool = True, raise_errors: bool = True) -> Result:
     """Load, validate and co-simulate a system config.
@@ -151,10 +159,7 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
     """
     system = config if isinstance(config, System) else load(config, overrides)
     if build:
-        from .build import build_component
-
-        for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
-            build_component(name)
+        build_shipped(system)
     for signal in _results.energy_signals(system):
         if signal not in system.record:
             system.record.append(signal)

@@ -31,7 +31,7 @@ from .analysis.impedance import displayed_impedance, static_stiffness
 from .analysis.plot import finish_impedances
 from .case import load_case
 from .showcase import Design, designs
-from .simulate import load, simulate
+from .simulate import build_shipped, load, simulate
 from .transparency import estimate_impedance, multisine_frequencies
 
 #: Log-spaced frequencies of the band the RMS relative error is taken over (and the plot drawn).
@@ -212,6 +212,8 @@ def verdict(config, overrides=(), engine: str = "auto", cosimulate: bool = True)
     env = case.env.nominal()
     band = case.grid.band()
     w, multisine = _table_frequencies(system, band)
+    if multisine and cosimulate:
+        build_shipped(system)  # a fresh machine has none yet; the runs below do not build
     s = 1j * w
     Ze = env.response(s)[0]
     w_band = np.logspace(np.log10(band[0]), np.log10(band[1]), BAND_POINTS)

@@ -177,10 +177,16 @@ def _print_verdict(v, name: str) -> None:
     for f in v.felt:
         click.echo(f"  {f.name + ':':<{width}} {f.design.stability_text(system.step)}; {f.design.certificate_text()}")
     cosim = v.settle is not None and any(f.Zh_cosim is not None for f in v.felt)
+    for f in v.felt:  # a run that failed is said, with its error, never taken for "no multisine"
+        if f.run is not None and f.run.error is not None:
+            click.echo(f"warning: the co-simulation of the {f.name} design failed: {f.run.summary['error']}",
+                       err=True)
     click.echo("Z_h against Z_e " + (f"at the human's multisine frequencies (cosim: least-squares fit of "
                                      f"f_m and xdot_m over t >= {v.settle:g} s; eq.7: the paper's formula):"
-                                     if cosim else "(eq. 7; the human plays no multisine: no co-simulated "
-                                     "Z_h, set components.human.profile = \"multisine\" for it):"))
+                                     if cosim else "(eq. 7; no co-simulated Z_h: "
+                                     + ("every run failed" if v.settle is not None else
+                                        "the human plays no multisine, set components.human.profile = "
+                                        "\"multisine\" for it") + "):"))
     head = "".join(f"  {f.name[:28]:<28}" for f in v.felt)
     click.echo(f"  {'':24}{head}")
     cols = "".join(f"  {'|Z_h| cosim' if cosim else '':>11} {'eq.7':>8} {'rel.err':>7}" for _ in v.felt)
