@@ -91,11 +91,13 @@ def test_the_wheel_is_used_not_the_checkout(installed):
 def test_build_demo_and_configs_run_from_any_folder(installed):
     venv, env, work, tmp = installed
     telecosim = str(venv / "bin" / "telecosim")
+    # the README's first command: the demo on a fresh cache, before any build (it builds what it runs)
+    demo = run([telecosim, "demo"], work, env)
+    assert "rel.err" in demo and (work / "out" / "demo" / "results.csv").is_file()
+    assert "cosim: least-squares fit" in demo and "10000 steps of 0.001 s" in demo
     built = run([telecosim, "build"], work, env)
     cache = Path(env["XDG_CACHE_HOME"]) / "telecosim"
     assert str(cache / "fmus" / "EyeTissue.fmu") in built and (cache / "engine").is_dir()
-    demo = run([telecosim, "demo"], work, env)
-    assert "rel.err" in demo and (work / "out" / "demo" / "results.csv").is_file()
     shipped = run([telecosim, "run", "configs/section5.toml", "--set", "simulation.stop=0.2",
                    "--no-plots"], work, env)
     assert "wrote results.csv" in shipped and (work / "out" / "section5" / "summary.json").is_file()
