@@ -83,6 +83,7 @@ def _calls(name):
                     yield f"{path.relative_to(ROOT)}:{node.lineno}", node
 
 
+@pytest.mark.slow
 def test_every_config_error_has_a_fix_and_names_its_source():
     """About 1 in 13 clean errors had no "Fix:" and 1 in 27 named no file: every ConfigError
     is built with a file (or the command-line source, "--set", "--engine") and a fix, and so is
@@ -128,6 +129,7 @@ def test_a_plot_expression_is_data_refused_when_the_study_is_read(tmp_path, plot
     assert not marker.exists() and not (tmp_path / "out" / "results.sqlite").exists()
 
 
+@pytest.mark.slow
 def test_run_replaces_no_results_it_did_not_write(fmus, tmp_path):
     """`run --out DIR` overwrote a results.csv/summary.json the user had there in silence.
     Now it refuses before the run (naming the file and --force); its own files (vouched for by
@@ -170,6 +172,7 @@ def test_an_override_nested_too_deep_is_a_clean_error(tmp_path):
     assert_clean(result, "--set", "nested")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command, suffix", [("export-ssp", ".ssp"), ("export-fmu", ".fmu")])
 def test_an_export_replaces_no_file_it_did_not_write(fmus, tmp_path, monkeypatch, command, suffix):
     """`export-ssp CONFIG` / `export-fmu CONFIG` without -o wrote CONFIG.ssp / CONFIG.fmu here,
@@ -185,6 +188,7 @@ def test_an_export_replaces_no_file_it_did_not_write(fmus, tmp_path, monkeypatch
     assert invoke(command, MSD).exit_code == 0            # its own export: replaced
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command, suffix", [("export-ssp", ".ssp"), ("export-fmu", ".fmu")])
 def test_an_export_does_not_write_through_a_planted_link(fmus, tmp_path, command, suffix):
     """The export writes TARGET.part, then renames it: a symbolic link planted at TARGET.part

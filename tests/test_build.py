@@ -2,6 +2,8 @@
 
 import shutil
 
+import pytest
+
 from orchestrator import build
 
 
@@ -17,6 +19,7 @@ def test_an_fmu_is_rebuilt_when_the_fmi_headers_change(tmp_path, monkeypatch):
     assert build.source_hash("SpringDamper") != before
 
 
+@pytest.mark.slow
 def test_another_tool_rebuilds_the_fmu_from_its_sources(fmu, tmp_path):
     """The FMU lists its C files as <SourceFiles>: fmpy's own builder (CMake) recompiles the
     binary from sources/ alone, and the rebuilt FMU simulates like ours (same code; its
@@ -24,7 +27,7 @@ def test_another_tool_rebuilds_the_fmu_from_its_sources(fmu, tmp_path):
     import zipfile
 
     import numpy as np
-    import pytest
+
     from fmpy import simulate_fmu
 
     fmpy_build = pytest.importorskip("fmpy.build")
@@ -69,11 +72,12 @@ xdot_s = 0.0
 """
 
 
+@pytest.mark.slow
 def test_a_damaged_shipped_fmu_is_refused_and_rebuilt(tmp_path, monkeypatch):
     """A truncated library inside a valid zip whose build hash is intact used to crash the
     process with SIGBUS. Its hash no longer matches the one the build stored: the FMU is out of
     date (run rebuilds it) and loading it unverified-and-damaged is refused with a message."""
-    import pytest
+
 
     from orchestrator.simulate import SimulationError, simulate
 
@@ -97,7 +101,7 @@ def test_a_damaged_shipped_fmu_is_refused_and_rebuilt(tmp_path, monkeypatch):
 def test_a_truncated_user_library_is_an_error_not_a_crash(fmu, tmp_path):
     """A user's FMU records no hash telecosim trusts, but its library's ELF headers are checked
     against its size before the loader maps it."""
-    import pytest
+
 
     from orchestrator.simulate import SimulationError, simulate
 

@@ -21,6 +21,8 @@ from orchestrator.optimize import design_assignments, design_overrides, design_v
 from orchestrator.stability_map import point, variant
 from orchestrator.system import system_from_document
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 CONFIGS = ["configs/eye_surgery.toml", "configs/section5.toml", "configs/msd.toml", "configs/eye_experiment.toml"]
 EYE_SINGLE_RATE = "tests/data/eye_single_rate.toml"  # the eye loop with every block at the one step
 DEVICE = ['components.hsi.scheme="zoh"']  # the physical device: force held by the DAC

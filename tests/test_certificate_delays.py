@@ -25,6 +25,8 @@ from orchestrator.config import load_document
 from orchestrator.optimize.sampled import NoSampledDesign, sampled_optimum
 from orchestrator.system import system_from_document
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 DEVICE = ['components.hsi.scheme="zoh"']
 TABLE1 = np.array([[76.51, -2.8], [-2.8, 4.28]])
 CONFIGS = ["configs/eye_surgery.toml", "configs/eye_experiment.toml", "configs/section5.toml"]

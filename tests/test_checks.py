@@ -450,6 +450,7 @@ def test_nothing_to_check_is_an_error(tmp_path):
     assert missing.exit_code == 2 and "no such file or folder" in missing.output
 
 
+@pytest.mark.slow
 def test_two_dask_workers_give_the_results_of_one_process(tmp_path):
     path = config(tmp_path, "eye_surgery.toml", f"""
 [checks.any_delay]

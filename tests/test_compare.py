@@ -24,6 +24,8 @@ from orchestrator.config import ConfigError, load_document
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.system import load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 CONFIG = CONFIGS_DIR / "compare.toml"
 #: The loops of the shipped comparison and the shipped configs they are.
 LOOPS = {"section5": CONFIGS_DIR / "variants" / "section5_wave.toml", "eye": CONFIGS_DIR / "eye_surgery.toml",

@@ -16,6 +16,8 @@ from orchestrator.simulate import simulate
 from orchestrator.transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 from orchestrator.paths import CONFIGS_DIR
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 CONFIGS = CONFIGS_DIR
 CONFIG = CONFIGS / "section5.toml"
 # the Section 5 loop with a delay that matters (10 ms each way) at a 1 ms step

@@ -22,6 +22,8 @@ from orchestrator.cli import main
 from orchestrator.experiment import load_experiment, run_experiment
 from orchestrator.system import load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "eye_experiment.toml"
 H = 1e-3
 WAVE = ["components.scattering_l.mode=\"wave\"", "components.scattering_r.mode=\"wave\"",

@@ -24,6 +24,8 @@ from orchestrator.optimize.family import (BatchCost, _arc, _arc_closed, _golden,
                                           family_design, family_matrices)
 from orchestrator.optimize.reference import EDGE
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 ROOT = Path(__file__).resolve().parent.parent
 SECTION5, EYE, MSD = (ROOT / "configs" / name for name in ("section5.toml", "eye_surgery.toml", "msd.toml"))
 VARIANTS = [("diagonal", "nonneg"), ("diagonal", "signed"), ("symmetric", "nonneg"), ("symmetric", "signed"),

@@ -25,6 +25,8 @@ from orchestrator.results import read
 from orchestrator.simulate import SimulationInterrupted, simulate
 from orchestrator.system import ConfigWarning, load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 LOOP = (Path(__file__).parent / "data" / "loop.toml").read_text()
 FAIL_AT = 0.0505   # between the points 50 and 51 (1 ms steps): the first failing point is 51
 

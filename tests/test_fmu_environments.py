@@ -64,6 +64,7 @@ def test_polynomial_model_matches_closed_form(name):
     assert np.allclose(references.analytic_impedance(name, w), CLOSED_FORM[name](1j * w), rtol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", references.ENVIRONMENTS)
 def test_impedance_with_input_derivatives(fmu, name):
     """1 % / 1 deg at 1 ms over 0.1-200 rad/s (the acceptance bound) with dv/dt supplied."""
@@ -88,6 +89,7 @@ def test_fitted_impedance_is_the_warped_continuous_one(fmu, name):
         assert abs(z - expected) <= 1e-6 * abs(expected)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", references.ENVIRONMENTS)
 def test_impedance_without_derivatives(fmu, name):
     """Without dv/dt the mass term is a backward difference: only the listed frequencies may

@@ -258,6 +258,7 @@ def test_state_restore_continues_bit_for_bit(slave):
     assert np.array_equal(restored, reference) and np.array_equal(deserialised, reference)
 
 
+@pytest.mark.slow
 def test_csv_reads_decimal_points_in_a_comma_locale(slave, tmp_path, monkeypatch):
     """An importer running in a locale with a decimal comma (setlocale in the process) still
     gets the table as written: the FMU parses it in the C locale."""

@@ -18,6 +18,8 @@ from fmi_harness import run_job, split_state, state_layout
 from orchestrator.fmu import Fmu
 from orchestrator.spec import component_names
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 ENV = [{"values": {"m.env.n": 100}}, {"values": {"m.env.ni": 3}}, {"values": {"m.env.n": -1}}]
 CASES = {
     "DelayChannel": [{"values": {"m.line.lanes": 7}}, {"values": {"m.line.lanes": 0}},

@@ -37,6 +37,8 @@ from orchestrator.study.kinds import check as check_task
 from orchestrator.study.plots import check as check_plots
 from orchestrator.system import load_system, system_from_document
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 SYSTEMS = sorted(p for p in CONFIGS_DIR.rglob("*.toml") if "studies" not in p.parts)
 ANALYSIS = [CONFIGS_DIR / name for name in ("section5.toml", "eye_surgery.toml",
                                             "eye_transparency.toml", "msd.toml")]

@@ -49,6 +49,7 @@ def test_eye_is_the_spec():
     np.testing.assert_allclose(identify.double_circuit(identify.EYE, 1j * W), eye_response(W), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_double_circuit_fit_recovers_the_eye():
     """Noise-free Z_e at the 29 excited lines, starts around a guess off by factors 0.3..4:
     the best start recovers every parameter within 1e-6 relative (measured 2e-12); the
@@ -63,6 +64,7 @@ def test_double_circuit_fit_recovers_the_eye():
     assert again.params == fit.params  # deterministic
 
 
+@pytest.mark.slow
 def test_double_circuit_fit_of_a_degenerate_circuit():
     """A mass-spring-damper M s + D + K/s is the double circuit with the eyeball branch open
     (M, K, D of the fit -> 0 or infinity): the tissue branch takes it, m, k, d = M, K, D, and
@@ -85,6 +87,7 @@ def test_equation_error_recovers_the_eye():
     assert max(relative_errors(fit.params, identify.EYE).values()) < 1e-6
 
 
+@pytest.mark.slow
 def test_coefficient_map_symbolically():
     """sympy: circuit_polynomials is Z's N/D with D monic, and the inverse map of
     circuit_from_polynomials (its docstring's formulas) gives back every parameter

@@ -17,6 +17,8 @@ from packaging.requirements import Requirement
 
 import orchestrator
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 PACKAGE = Path(orchestrator.__file__).parent
 ROOT = PACKAGE.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())

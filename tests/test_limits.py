@@ -15,6 +15,8 @@ from orchestrator.study import load_study
 from orchestrator.study.kinds import check
 from orchestrator.system import load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 LOOP = Path(__file__).parent / "data" / "loop.toml"
 EYE = CONFIGS_DIR / "eye_surgery.toml"
 

@@ -167,6 +167,7 @@ def test_dataframe_api(fmus):
     assert frame.attrs["units"]["scattering_l.f_m"] == "N"
 
 
+@pytest.mark.slow
 def test_demo_runs_the_eye_loop_and_reports_transparency(fmus, tmp_path):
     result = CliRunner().invoke(main, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output

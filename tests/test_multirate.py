@@ -15,6 +15,8 @@ from orchestrator.plan import SignalError, SolveLoop, make_plan
 from orchestrator.simulate import SimulationError, load, simulate
 from orchestrator.system import ConfigWarning, load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 EYE = Path(__file__).parent / "data" / "eye_single_rate.toml"  # trapezoid, single rate
 FAST = ["simulation.substeps.human=10", "simulation.substeps.hsi=10"]
 SHORT = ["simulation.stop=0.3"]

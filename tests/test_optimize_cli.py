@@ -48,6 +48,7 @@ def test_analyze_section5(tmp_path):
     assert "J sums over" not in result.output                     # one environment
 
 
+@pytest.mark.slow
 def test_analyze_warns_when_theta_is_not_the_passive_root_for_the_system(tmp_path):
     """The PD variant with the angle computed for Z_e alone (-80.36 deg): for the slave plus
     environment eq. (4) gives 60.55 deg, and analyze says so (the loop then diverges,
@@ -62,6 +63,7 @@ def test_analyze_warns_when_theta_is_not_the_passive_root_for_the_system(tmp_pat
     assert "not the channel-passive root" not in shipped.stderr
 
 
+@pytest.mark.slow
 def test_optimize_section5_and_apply(tmp_path):
     result = run("optimize", SECTION5, "--out", str(tmp_path), "--class", "diagonal", "--bounds", "nonneg",
                  "--seed", "3", "--set", "optimize.iterations=30", "--set", "optimize.restarts=1", "--apply")
@@ -81,6 +83,7 @@ def test_optimize_section5_and_apply(tmp_path):
     assert abs(json.loads((tmp_path / "a" / "analysis.json").read_text())["J"] / data["J"] - 1) < 1e-12
 
 
+@pytest.mark.slow
 def test_eye_family_runs(tmp_path):
     """The eye case of eq. (14): J sums the single-environment cost over the five masses."""
     from orchestrator.analysis.cost import Grid, cost
@@ -144,6 +147,7 @@ def test_applied_copy_keeps_relative_fmu_paths_working(fmus, tmp_path):
     assert copy.components["human"].path.resolve() == (tmp_path / "models" / "MyHuman.fmu").resolve()
 
 
+@pytest.mark.slow
 def test_family_at_c0_is_applied_as_wave_variables_and_each_class_keeps_its_file(tmp_path):
     """Section 5 at 25 ms each way: the certified family's optimum lies at c = 0, standard wave
     variables; --apply writes mode = "wave" with b = beta = B11 / B22 (eq. 4 at c = 0 scales the

@@ -19,6 +19,8 @@ from orchestrator.optimize import design_assignments
 from orchestrator.optimize.sampled import MARGIN, SAMPLED_SETS, sampled_optimum
 from orchestrator.system import load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 EYE = "configs/eye_surgery.toml"
 PHYSICAL = ['components.hsi.scheme="zoh"']
 # the eye loop with the hand sampled at the loop's rate (no substeps): there the operator side is

@@ -8,9 +8,12 @@ import re
 import shlex
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from orchestrator.cli import main
+
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "own-loop.md"
 #: Commands that take --set, and the stop time they run with here (s).

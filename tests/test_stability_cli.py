@@ -11,6 +11,8 @@ from orchestrator.analysis.sampled import sampled_loop
 from orchestrator.cli import main
 from orchestrator.system import load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 ARGS = ["configs/eye_surgery.toml", "--set", 'components.hsi.scheme="zoh"', "--delays", "1,7,40",
         "--rates", "500,1000", "--masses", "0.2,0.5"]
 

@@ -115,6 +115,7 @@ def test_points_grid_order_and_assignments(tmp_path):
                                           "components.environment.b": 1050.0}
 
 
+@pytest.mark.slow
 def test_local_cluster_matches_serial_loop(tmp_path):
     """3 x 3 on a LocalCluster of 2 worker processes: bit-identical to a serial loop."""
     study = load_study(write_study(tmp_path, n=3))
@@ -146,6 +147,7 @@ def malloc_faults(repeat=50):
     return faults, {name: os.environ.get(name) for name in WORKER_MALLOC}
 
 
+@pytest.mark.slow
 def test_local_workers_keep_large_temporaries_on_the_heap():
     """A local study worker reuses the heap for repeated 1 MiB temporaries: far fewer than one
     page fault per page (a fresh mmap per temporary: 256 each), which is what a process started
@@ -349,6 +351,7 @@ kind = "python"
                                           "components.environment.m": 0.5}
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_leaves_no_store(tmp_path, monkeypatch):
     from orchestrator.study import cluster
 

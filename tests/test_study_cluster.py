@@ -21,6 +21,8 @@ from orchestrator.config import ConfigError
 from orchestrator.study import cluster, load_results, load_study, run_study
 from test_study_dask import BIN, N, WAIT, check_complete, env, write_study  # noqa: F401 (fixture)
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 psutil = pytest.importorskip("psutil")   # a dependency of distributed
 
 

@@ -16,6 +16,8 @@ from click.testing import CliRunner
 from orchestrator.cli import main
 from orchestrator.study import load_results, load_study, run_study
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
 BIN = Path(sys.executable).parent

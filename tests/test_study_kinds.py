@@ -14,6 +14,8 @@ from orchestrator.study.expressions import evaluate, parse
 from orchestrator.study.plots import heatmap_data
 from orchestrator.paths import CONFIGS_DIR
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 SMALL = CONFIGS_DIR / "studies" / "fig7_fig8_small.toml"
 MSD = CONFIGS_DIR / "msd.toml"
 EYE = CONFIGS_DIR / "eye_surgery.toml"

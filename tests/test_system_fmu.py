@@ -56,6 +56,7 @@ def assert_matches(names, columns, result):
         assert np.array_equal(column, expected), name  # in fact bit for bit
 
 
+@pytest.mark.slow
 def test_the_system_fmu_passes_fmpy_validation_and_says_what_it_cannot(eye_fmu):
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
@@ -170,6 +171,7 @@ def test_each_instance_loads_copies_of_the_nested_libraries_and_leaves_no_files(
     assert os.listdir(tmp_path / "tmp") == []
 
 
+@pytest.mark.slow
 def test_export_fmu_command_writes_the_fmu(tmp_path, fmus):
     target = tmp_path / "s5.fmu"
     result = CliRunner().invoke(main, ["export-fmu", str(SECTION5), "-o", str(target),
@@ -206,6 +208,7 @@ def test_a_bad_export_table_is_a_config_error(tmp_path, extra, message):
             load_system(_write(tmp_path, extra))
 
 
+@pytest.mark.slow
 def test_an_exported_parameter_the_mode_ignores_is_left_out_with_a_warning(tmp_path, fmus):
     """Issue 20.3: section5's blocks are in generalized mode, which reads b11 .. theta and not
     `b` (spec.toml; setting b = 200 in the exported FMU changed nothing). An exported `b` is

@@ -20,6 +20,8 @@ from orchestrator.simulate import simulate
 from orchestrator.system import ConfigWarning
 from orchestrator.system_fmu import export_fmu
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 EYE = CONFIGS_DIR / "eye_surgery.toml"
 STOP = "simulation.stop=0.2"
 INT64_MAX = str(2**63 - 1)

@@ -14,6 +14,8 @@ from orchestrator.paths import CONFIGS_DIR
 from orchestrator.simulate import simulate
 from orchestrator.system import load_system
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 WAVE = CONFIGS_DIR / "eye_surgery.toml"
 TDPA_WAVE = CONFIGS_DIR / "variants" / "eye_tdpa_wave.toml"
 TDPA_DIRECT = CONFIGS_DIR / "variants" / "eye_tdpa_direct.toml"

@@ -3,11 +3,14 @@ and robustness (a broken or wrong FMU is a FAIL row, never a traceback)."""
 
 import zipfile
 
+import pytest
 from click.testing import CliRunner
 
 from orchestrator import build as build_module
 from orchestrator.validate import behaviour, runner
 from orchestrator.cli import main
+
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
 GENERIC = ["fmpy validation", "standalone simulation", "two instances", "fmi2Reset", "zero step", "FMU state",
            "bad parameters"]

@@ -17,6 +17,8 @@ from orchestrator.cli import main
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.verdict import BAND_POINTS, verdict
 
+pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
+
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
