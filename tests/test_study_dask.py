@@ -187,6 +187,15 @@ def test_killed_worker_loses_nothing(tmp_path, cluster):
                      progress=False).computed == 0
 
 
+def start_study(path, out, workers: int, env, cwd, *extra):
+    """`telecosim study PATH` in a session of its own (so a signal reaches the client and its
+    local cluster together), output and errors on one pipe."""
+    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
+               str(path), "--out", str(out), "--workers", str(workers), "--no-progress", *extra]
+    return subprocess.Popen(command, env=env, cwd=cwd, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["ctrl-c", "kill-9"])
 def test_interrupted_client_resumes(tmp_path, env, sig):
     """Interrupt `telecosim study` (Ctrl-C, or kill -9 of the client and its local cluster)
@@ -196,10 +205,7 @@ def test_interrupted_client_resumes(tmp_path, env, sig):
     gate = tmp_path / "gate"
     path = write_study(tmp_path, sleep=0.0, gate=gate)
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
-               str(path), "--out", str(out), "--workers", "1", "--no-progress"]
-    proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = start_study(path, out, 1, env, tmp_path)
     try:
         wait_for(lambda: stored(out / "results.sqlite") >= N or proc.poll() is not None,
                  "the first points")
@@ -230,10 +236,7 @@ def test_ctrl_c_while_the_local_cluster_starts_stops_the_study(tmp_path, env):
     are up, without a traceback (of the client or of a worker), and leaves no empty store."""
     path = write_study(tmp_path, sleep=0.0)
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
-               str(path), "--out", str(out), "--workers", "1", "--no-progress"]
-    proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = start_study(path, out, 1, env, tmp_path)
     lines = []
     try:
         for line in proc.stdout:                         # the readiness line
@@ -260,10 +263,7 @@ def test_a_second_run_on_the_same_out_is_refused(tmp_path, env):
     gate = tmp_path / "gate"
     path = write_study(tmp_path, sleep=0.0, gate=gate)
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
-               str(path), "--out", str(out), "--workers", "1", "--no-progress", "--resume"]
-    proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = start_study(path, out, 1, env, tmp_path, "--resume")
     try:
         wait_for(lambda: stored(out / "results.sqlite") >= 1 or proc.poll() is not None,
                  "the first point")
@@ -291,10 +291,7 @@ def test_ctrl_c_prints_no_worker_warnings(tmp_path, env):
     line. The user sees that line, and nothing from the workers' cancelled tasks."""
     path = write_study(tmp_path, sleep=2.0)   # every point in flight when the signal comes
     out = tmp_path / "out"
-    command = [sys.executable, "-c", "from orchestrator.cli import main; main()", "study",
-               str(path), "--out", str(out), "--workers", "2", "--no-progress"]
-    proc = subprocess.Popen(command, env=env, cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = start_study(path, out, 2, env, tmp_path)
     try:
         wait_for(lambda: stored(out / "results.sqlite") >= 1 or proc.poll() is not None,
                  "the first point")
