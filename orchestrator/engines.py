@@ -8,16 +8,22 @@ from .config import ConfigError
 ENGINES = ("auto", "compiled", "python")
 
 
-def engine_runner(engine: str = "auto"):
+def engine_runner(engine: str = "auto", realtime: bool = False):
     """The ``run(plan, progress) -> Trace`` function of an engine, and its name.
 
     ``auto`` takes the compiled engine (:mod:`orchestrator.engine`) when it imports and
-    reports itself available, else the Python reference master.
+    reports itself available, else the Python reference master. ``realtime``: a paced run
+    (``run(plan, progress, pacing=...)``), which only the compiled engine does.
     """
     from . import master
 
     if engine not in ENGINES:
         raise ConfigError(f"unknown engine {engine!r}.", "--engine", fix=f"use one of {', '.join(ENGINES)}.")
+    if engine == "python" and realtime:
+        raise ConfigError("the Python reference master does not pace a run to the wall clock (some 80 "
+                          "times slower than the compiled engine, it leaves a 1 kHz loop little or "
+                          "no slack: docs/performance.md, \"Real-time pacing\").", "--realtime",
+                          fix="use --engine compiled (or auto) with --realtime.")
     if engine == "python":
         return master.run, "python"
     try:
@@ -30,7 +36,8 @@ def engine_runner(engine: str = "auto"):
         why = "orchestrator.engine.available() is False"
     if available:
         return compiled.run, "compiled"
-    if engine == "compiled":
+    if engine == "compiled" or realtime:
         raise ConfigError(f"the compiled engine is not available ({why}).", "--engine",
-                          fix="use --engine python, or build the engine (see docs/performance.md).")
+                          fix="build the engine (see docs/performance.md)"
+                          + (" (--realtime needs it)." if realtime else ", or use --engine python."))
     return master.run, "python"

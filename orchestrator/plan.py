@@ -100,6 +100,9 @@ trace, and both masters give the same rows and the same error (:meth:`~FMUError.
   default :data:`DIVERGENCE_BOUND`), and a NaN or infinity produced by an FMU is reported by
   the instance that produced it, not by the one it was handed to.
 - **A loop that does not converge**: :class:`LoopError` (see *Loops*).
+- **A late point** (a real-time run only, ``telecosim run --realtime``; the compiled master):
+  a point that starts more than ``simulation.realtime.max_lateness`` after its deadline
+  stops the run before its operations with :class:`LateError` (rows ``0 .. k-1`` kept).
 - **An interrupt** (``KeyboardInterrupt``, Ctrl-C): :class:`Interrupted` with the rows
   completed when it was noticed (the compiled master notices it between the chunks it runs,
   so the point it stops at is not reproducible, unlike the faults above).
@@ -286,6 +289,24 @@ class Interrupted(KeyboardInterrupt):
 
     def details(self) -> dict:
         return {"kind": self.kind, "step": self.step, "time": self.time}
+
+
+class LateError(Exception):
+    """A paced point (``--realtime``) started ``lateness`` s after its deadline, more than
+    ``max_lateness``: the machine did not keep the pace ``speed`` at ``step`` (time ``time``)."""
+
+    kind = "late"
+
+    def __init__(self, step: int, time: float, lateness: float, max_lateness: float, speed: float):
+        self.step, self.time, self.lateness = step, time, lateness
+        self.max_lateness, self.speed = max_lateness, speed
+        super().__init__(f"step {step} (t = {time:.6g} s) started {lateness * 1e3:.4g} ms after its "
+                         f"deadline, later than simulation.realtime.max_lateness = "
+                         f"{max_lateness * 1e3:.4g} ms (speed {speed:g})")
+
+    def details(self) -> dict:
+        return {"kind": self.kind, "step": self.step, "time": self.time, "lateness": self.lateness,
+                "max_lateness": self.max_lateness, "speed": self.speed}
 
 
 class LoopError(Exception):

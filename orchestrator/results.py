@@ -12,8 +12,8 @@ Files written by :func:`write` into one directory:
     units, and opens directly in pandas, polars, R (arrow), Julia and MATLAB, not only in numpy.
 ``summary.json``
     Config hash, steps, wall time, real-time factor, loop statistics, the energy through each
-    power port and through the channel (final value and minimum), and the error if the run
-    failed.
+    power port and through the channel (final value and minimum), the lateness of a real-time
+    run (``realtime``, :func:`summary_realtime`), and the error if the run failed.
 ``traces.png``, ``energy.png``
     The recorded signals grouped by unit, and the energies (matplotlib, Agg backend).
 
@@ -143,6 +143,25 @@ def summary_energy(series: dict) -> dict:
 
     return {name[2:]: {"final": number(e[-1]) if len(e) else 0.0,
                        "min": number(e.min()) if len(e) else 0.0} for name, e in series.items()}
+
+
+def summary_realtime(pacing: dict | None) -> dict | None:
+    """A paced run's ``Trace.stats["realtime"]`` in numbers (None: the run was not paced).
+
+    ``points``: the points whose deadline was waited for; ``overruns``: those whose deadline
+    had already passed when the engine came to wait (the previous point's work took longer
+    than ``step / speed``); ``lateness_max``, ``lateness_p99``: the maximum and the 99th
+    percentile (numpy's linear interpolation) of the points' lateness, s (None without a
+    point); ``max_lateness``: the bound (None: none)."""
+    if pacing is None:
+        return None
+    lateness = pacing["lateness"]
+    some = len(lateness) > 0
+    return {"speed": pacing["speed"], "points": len(lateness),
+            "overruns": int(np.count_nonzero(pacing["overrun"])),
+            "lateness_max": float(lateness.max()) if some else None,
+            "lateness_p99": float(np.percentile(lateness, 99)) if some else None,
+            "max_lateness": pacing["max_lateness"]}
 
 
 def unwritable(directory: Path) -> str | None:

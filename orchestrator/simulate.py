@@ -20,7 +20,7 @@ import numpy as np
 
 from .config import Document, apply_overrides, load_document, located
 from .engines import engine_runner
-from .plan import FMI2_FATAL, FMUError, Interrupted, LoopError, SignalError, make_plan
+from .plan import FMI2_FATAL, FMUError, Interrupted, LateError, LoopError, SignalError, make_plan
 from .system import System, system_from_document
 from . import results as _results
 
@@ -134,7 +134,7 @@ def build_shipped(system) -> None:
 
 
 def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | None = None,
-             build: bool = True, raise_errors: bool = True) -> Result:
+             build: bool = True, raise_errors: bool = True, realtime: bool = False) -> Result:
     """Load, validate and co-simulate a system config.
 
     Parameters
@@ -152,6 +152,10 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
     raise_errors : bool
         Raise :class:`SimulationError` when the run fails (its ``result`` holds the rows
         computed before the failure); otherwise return the partial result with ``error`` set.
+    realtime : bool
+        Pace the run to the wall clock as the system's ``[simulation.realtime]`` says
+        (:class:`~orchestrator.system.Realtime`; the compiled engine only): the values are
+        those of an unpaced run, the summary's ``realtime`` holds the lateness.
 
     Returns
     -------
@@ -164,12 +168,12 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         if signal not in system.record:
             system.record.append(signal)
     plan = make_plan(system)
-    run, engine_name = engine_runner(engine)
+    run, engine_name = engine_runner(engine, realtime)
     began = _time.perf_counter()
     error = None
     try:
         plan.instantiate()
-        trace = run(plan, progress)
+        trace = run(plan, progress, pacing=system.realtime) if realtime else run(plan, progress)
         error = trace.error
     except (FMUError, KeyboardInterrupt) as exc:  # while loading: no rows
         from .master import Trace
@@ -199,6 +203,7 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         "real_time_factor": simulated / trace.wall_time if trace.wall_time > 0 else None,
         "steps_per_second": steps / trace.wall_time if trace.wall_time > 0 else None,
         "loops": trace.stats.get("loops", []),
+        "realtime": _results.summary_realtime(trace.stats.get("realtime")),
         "energy_J": _results.summary_energy(series),
         "channel_passive": _passive(series.get("E:channel")),
         "warnings": list(system.warnings) + list(plan.warnings),
@@ -227,6 +232,12 @@ def failure_message(system: System, error: Exception) -> str:
         return at(None, f"{error}.")
     if isinstance(error, LoopError):
         return at("simulation", str(error), error.fix)
+    if isinstance(error, LateError):
+        key = "simulation.realtime.max_lateness"
+        return at(key if doc.get(key) is not None else None, f"{error}.",
+                  "the machine did not keep this pace: lower simulation.realtime.speed (--speed), "
+                  "raise simulation.realtime.max_lateness (--max-lateness), or stop competing "
+                  "processes.")
     key = f"components.{error.instance}"
     component = system.components.get(error.instance)
     if isinstance(error, SignalError):

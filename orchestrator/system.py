@@ -23,7 +23,12 @@ from .paths import fmus_dir
 from .spec import MODE_PARAMETERS, component_names, depends_for, load_spec, violation
 
 SIMULATION_KEYS = ("start", "stop", "step", "method", "loop_tolerance", "loop_max_iterations",
-                   "divergence_bound", "substeps")
+                   "divergence_bound", "substeps", "realtime")
+#: ``[simulation.realtime]``: the pace of ``telecosim run --realtime`` (:class:`Realtime`).
+REALTIME_KEYS = ("speed", "max_lateness")
+#: Slowest ``simulation.realtime.speed``: at 1 kHz a point then waits 1 s, and a Ctrl-C is
+#: noticed within that.
+MIN_SPEED = 1e-3
 #: The top-level keys of a system config and the keys of its small tables (grid, optimize and
 #: environment_family are read by orchestrator.case; experiment by orchestrator.experiment,
 #: which checks the keys of each of its ``[[experiment.design]]`` entries; compare by
@@ -196,6 +201,24 @@ class Export:
         return self.parameters + self.inputs + self.outputs
 
 
+@dataclass(frozen=True)
+class Realtime:
+    """``[simulation.realtime]``: how a real-time run (``telecosim run --realtime``) paces the
+    compiled engine to the wall clock (docs/orchestrator.md, "Real-time pacing").
+
+    Attributes
+    ----------
+    speed : float
+        Simulated seconds per wall-clock second (1: real time).
+    max_lateness : float or None
+        A point that starts more than this many seconds after its deadline stops the run
+        (None: no bound; the lateness is measured and reported).
+    """
+
+    speed: float = 1.0
+    max_lateness: float | None = None
+
+
 @dataclass
 class System:
     """A validated system config."""
@@ -219,6 +242,7 @@ class System:
     #: stepped at ``step / n`` between the communication points (docs/orchestrator.md,
     #: "Multi-rate plans"); empty: every instance at ``step``.
     fast_groups: list = field(default_factory=list)
+    realtime: Realtime = Realtime()
 
     @property
     def sources(self) -> dict:
@@ -487,6 +511,17 @@ def _simulation(doc: Document) -> tuple:
                                 why=" (Newton converges in a few iterations or not at all)")
     bound = doc.number("simulation.divergence_bound", DIVERGENCE_BOUND, positive=True)
     return start, stop, step, n_steps, method, tolerance, max_iterations, bound
+
+
+def _realtime(doc: Document) -> Realtime:
+    """``[simulation.realtime]``: ``speed`` (> 0, default 1) and ``max_lateness`` (s, >= 0;
+    absent: no bound)."""
+    doc.table("simulation.realtime", REALTIME_KEYS)
+    speed = doc.number("simulation.realtime.speed", 1.0, minimum=MIN_SPEED)
+    bound = None
+    if doc.get("simulation.realtime.max_lateness") is not None:
+        bound = doc.number("simulation.realtime.max_lateness", minimum=0)
+    return Realtime(speed, bound)
 
 
 def _fast_groups(doc: Document, components: dict, connections: list, n_steps: int,
@@ -878,7 +913,8 @@ def system_from_document(doc: Document) -> System:
     system = System(doc, components, connections, start, stop, step, n_steps, method, tolerance,
                     max_iterations, record, Path(out) if out else None, divergence_bound=bound,
                     export=_export(doc, components, connections, record),
-                    fast_groups=_fast_groups(doc, components, connections, n_steps, method))
+                    fast_groups=_fast_groups(doc, components, connections, n_steps, method),
+                    realtime=_realtime(doc))
     _check_record_size(doc, system)
     # the tables this run does not use are checked too, with the errors of the commands that
     # use them (`analyze`, `check`): a config is valid for every command or for none

@@ -27,6 +27,15 @@ def _report(result, out: Path) -> None:
     if channel and s["channel_passive"] is not None:
         click.echo(f"channel energy E(T) = {channel['final']:.4g} J, min E(t) = {channel['min']:.4g} J"
                    f" ({'passive' if s['channel_passive'] else 'ACTIVE: E(t) < 0'})")
+    paced = s.get("realtime")
+    if paced:
+        def ms(value):
+            return "-" if value is None else f"{value * 1e3:.3g} ms"
+
+        bound = "none" if paced["max_lateness"] is None else ms(paced["max_lateness"])
+        click.echo(f"real time at speed {paced['speed']:g}: {paced['points']} points, "
+                   f"{paced['overruns']} overruns, lateness max {ms(paced['lateness_max'])}, "
+                   f"p99 {ms(paced['lateness_p99'])} (bound {bound})")
     removed = s["energy_J"].get("pc")
     if removed and removed["final"] is not None:  # TdpaChannels: E:pc of summary.json
         click.echo(f"passivity controllers removed E_pc(T) = {removed['final']:.4g} J (E_pc_l + E_pc_r "
@@ -34,7 +43,7 @@ def _report(result, out: Path) -> None:
     click.echo(f"wrote {', '.join(p.name for p in result.files)} to {out}")
 
 
-def _simulate_and_write(config, overrides, out, engine, plots, force=False):
+def _simulate_and_write(config, overrides, out, engine, plots, force=False, realtime=False):
     from ..config import ConfigError
     from ..simulate import load, simulate
     from ..system import ConfigWarning
@@ -55,7 +64,7 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False):
     refuse_foreign(out, FILES, force, config)
     with warnings.catch_warnings():  # (plan-time warnings too: they are in the summary)
         warnings.simplefilter("ignore", ConfigWarning)
-        result = simulate(system, engine=engine, raise_errors=False)
+        result = simulate(system, engine=engine, raise_errors=False, realtime=realtime)
     interrupted = result.summary["status"] == "interrupted"
     try:
         record(out, result.write(out, plots=plots))
@@ -83,13 +92,32 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False):
 @click.option("--explain", is_flag=True,
               help="Print the plan (instances and their steps, the point's operations, loops, "
                    "fast groups' substeps) and exit without running.")
+@click.option("--realtime", is_flag=True,
+              help="Pace each communication point to the wall clock (compiled engine; "
+                   "[simulation.realtime]); the values are those of an unpaced run.")
+@click.option("--speed", type=float, default=None,
+              help="With --realtime: simulated seconds per wall-clock second (default 1; "
+                   "sets simulation.realtime.speed).")
+@click.option("--max-lateness", type=float, default=None,
+              help="With --realtime: stop at the first point that starts more than this many "
+                   "seconds after its deadline (sets simulation.realtime.max_lateness).")
 @user_errors
-def run(config, out, overrides, engine, no_plots, force, explain):
+def run(config, out, overrides, engine, no_plots, force, explain, realtime, speed, max_lateness):
     """Co-simulate the system CONFIG; write results.csv, results.parquet, summary.json, plots.
 
     FMUs whose sources changed are rebuilt first. Files of those names in OUT that telecosim
-    did not write are not replaced (without --force).
+    did not write are not replaced (without --force). With --realtime the run keeps pace with
+    the wall clock and summary.json records each point's lateness (docs/orchestrator.md).
     """
+    from ..config import ConfigError
+
+    paced = {"speed": speed, "max_lateness": max_lateness}
+    for key, value in paced.items():
+        if value is not None and not realtime:
+            raise ConfigError(f"--{key.replace('_', '-')} paces a run: it needs --realtime.",
+                              f"--{key.replace('_', '-')}", fix="add --realtime, or leave the option out.")
+    overrides = [*overrides, *(f"simulation.realtime.{key}={value!r}" for key, value in paced.items()
+                               if value is not None)]
     if explain:
         from ..plan import explain as explained, make_plan
         from ..simulate import load
@@ -100,7 +128,7 @@ def run(config, out, overrides, engine, no_plots, force, explain):
             system = load(config, overrides)
             click.echo(explained(make_plan(system), system))
         return
-    _simulate_and_write(config, overrides, out, engine, not no_plots, force)
+    _simulate_and_write(config, overrides, out, engine, not no_plots, force, realtime)
 
 
 @click.command("demo")

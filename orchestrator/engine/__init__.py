@@ -7,6 +7,10 @@ flattened into the tables of ``engine.c`` (see its ``EnginePlan``), the FMUs' ``
 stepping loop (Newton on the algebraic loops included) runs in compiled code, recording into a
 preallocated NumPy array. The library is compiled on first use (:mod:`.library`).
 
+With ``pacing`` (a :class:`~orchestrator.system.Realtime`, ``telecosim run --realtime``) each
+communication point waits for its deadline on the wall clock (``engine_pace`` in ``engine.h``)
+and its lateness is recorded in ``Trace.stats["realtime"]``; the values computed are the same.
+
 Examples
 --------
 >>> from orchestrator.plan import make_plan                      # doctest: +SKIP
@@ -20,23 +24,26 @@ Examples
 from __future__ import annotations
 
 import ctypes
+import math
 import sys
 import time as _time
-from ctypes import POINTER, Structure, c_double, c_int64, c_uint, c_void_p
+from ctypes import POINTER, Structure, c_double, c_int64, c_uint, c_uint8, c_void_p
 
 import numpy as np
 
 from ..master import Trace, signal_error
-from ..plan import PERTURBATION, STALL_RATIO, FMUError, Get, Interrupted, LoopError, Plan, SolveLoop
+from ..plan import (PERTURBATION, STALL_RATIO, FMUError, Get, Interrupted, LateError, LoopError, Plan,
+                    SolveLoop)
 from ..build import BuildError
 from .library import build_engine, load_engine
 
 __all__ = ["run_plan", "run", "available", "build_engine"]
 
 OP_GET, OP_SET, OP_LOOP = 0, 1, 2
-ENGINE_OK, ENGINE_FMU_ERROR, ENGINE_NO_CONVERGENCE, ENGINE_SINGULAR, ENGINE_SIGNAL = 0, 1, 2, 3, 4  # engine.c
+ENGINE_OK, ENGINE_FMU_ERROR, ENGINE_NO_CONVERGENCE, ENGINE_SINGULAR, ENGINE_SIGNAL, ENGINE_LATE = range(6)  # engine.h
 FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
 CHUNK = 10_000  # communication points per call into C (between progress-bar updates)
+PACED_CHUNK_S = 0.1  # paced: wall seconds per call into C (a Ctrl-C is noticed between calls)
 
 
 class _Instance(Structure):
@@ -73,6 +80,11 @@ class _Error(Structure):
         ("op", c_int64), ("position", c_int64), ("value", c_double), ("substep", c_int64)]
 
 
+class _Pacing(Structure):
+    _fields_ = [("speed", c_double), ("max_lateness", c_double), ("lateness", POINTER(c_double)),
+                ("overrun", POINTER(c_uint8))]
+
+
 class _LoopStats(Structure):
     _fields_ = [("newton_iterations", c_int64), ("jacobians", c_int64),
                 ("max_iterations_per_point", c_int64)]
@@ -88,6 +100,8 @@ def _library() -> ctypes.CDLL:
     lib.engine_rows.argtypes = [c_void_p]
     lib.engine_error.restype = None
     lib.engine_error.argtypes = [c_void_p, POINTER(_Error)]
+    lib.engine_pace.restype = c_int64
+    lib.engine_pace.argtypes = [c_void_p, POINTER(_Pacing)]
     lib.engine_free.restype = None
     lib.engine_free.argtypes = [c_void_p]
     return lib
@@ -191,11 +205,14 @@ class Tables:
                      float(plan.divergence_bound), len(self.groups), *self.keep[7:])
 
 
-def _error(plan: Plan, tables: Tables, error: _Error) -> Exception:
-    """The exception the Python master raises for the same failure."""
+def _error(plan: Plan, tables: Tables, error: _Error, pacing=None) -> Exception:
+    """The exception the Python master raises for the same failure (:class:`LateError` for a
+    paced point that came too late: the Python master does not pace)."""
     from fmpy.fmi1 import FMICallException
 
     substep = error.substep if error.substep >= 0 else None
+    if error.code == ENGINE_LATE:
+        return LateError(error.step, error.time, error.value, pacing.max_lateness, pacing.speed)
     if error.code == ENGINE_SIGNAL:
         _, instance, _, offset = tables.ops[error.op]
         return signal_error(plan, instance, tables.vrs[offset + error.position],
@@ -217,7 +234,8 @@ def _error(plan: Plan, tables: Tables, error: _Error) -> Exception:
                                     error.iterations)
 
 
-def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = None) -> Trace:
+def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = None,
+             pacing=None) -> Trace:
     """Run an instantiated plan in compiled code (same contract as :func:`orchestrator.master.run`).
 
     Parameters
@@ -229,18 +247,26 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
     out : numpy.ndarray, optional
         A C-contiguous float64 array of shape ``(plan.n_steps + 1, len(plan.record))`` to
         record into (allocated when not given); ``Trace.data`` is a view of it.
+    pacing : Realtime, optional
+        Pace the points to the wall clock (:class:`orchestrator.system.Realtime`: ``speed``,
+        ``max_lateness``): point ``k`` waits for ``t0 + k * step / speed``, and a point later
+        than ``max_lateness`` stops the run with :class:`~orchestrator.plan.LateError`.
 
     Returns
     -------
     Trace
         Bit-identical to the Python master's, faults included. Never raises for a fault or an
         interrupt: it is returned in ``Trace.error`` (with the rows completed before it).
+        Paced, ``stats["realtime"]`` holds ``speed``, ``max_lateness`` and, for every point
+        reached, ``lateness`` (s, float64) and ``overrun`` (bool: its deadline had passed
+        before the engine came to wait for it).
 
     Raises
     ------
     ValueError
         For an inconsistent plan (an index outside its slots or instances), before any C code
-        runs, and for an ``out`` of the wrong shape or type.
+        runs, for an ``out`` of the wrong shape or type, and for a ``pacing`` whose speed is not
+        finite and > 0 or whose bound is negative.
     """
     if progress is None:
         progress = sys.stderr.isatty()
@@ -255,25 +281,32 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
         out = np.empty(shape, dtype=np.float64)
     elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
         raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
+    paced, chunk = _pacing(plan, pacing), CHUNK
     values = np.array(plan.initial, dtype=np.float64, copy=True)
     stats = (_LoopStats * max(1, len(tables.loops)))()
     engine = lib.engine_new(ctypes.byref(struct), values.ctypes.data, stats)
     if not engine:
         raise MemoryError("the compiled master could not allocate its run state")
+    if paced is not None:
+        if lib.engine_pace(engine, ctypes.byref(paced[0])) != ENGINE_OK:
+            lib.engine_free(engine)
+            raise ValueError(f"engine_pace refused speed = {pacing.speed!r}, max_lateness = "
+                             f"{pacing.max_lateness!r}")
+        chunk = max(1, int(PACED_CHUNK_S * pacing.speed / plan.step))
     began = _time.perf_counter()  # the stepping loop, as in the Python master
     bar = tqdm(total=plan.n_steps, unit="step", mininterval=0.5) if progress else None
     error = None
     try:
         code, done = ENGINE_OK, 0
         while code == ENGINE_OK and done < plan.n_steps + 1:
-            code = lib.engine_advance(engine, done + CHUNK, out.ctypes.data)
+            code = lib.engine_advance(engine, done + chunk, out.ctypes.data)
             done = lib.engine_rows(engine)
             if bar is not None:
                 bar.update(min(done, plan.n_steps) - bar.n)
         if code != ENGINE_OK:
             details = _Error()
             lib.engine_error(engine, ctypes.byref(details))
-            error = _error(plan, tables, details)
+            error = _error(plan, tables, details, pacing)
     except KeyboardInterrupt:  # noticed between chunks: the rows the engine completed stand
         done = lib.engine_rows(engine)
         error = Interrupted(done, plan.start + done * plan.step)
@@ -286,7 +319,29 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
                    "newton_iterations": s.newton_iterations, "jacobians": s.jacobians,
                    "max_iterations_per_point": s.max_iterations_per_point}
                   for op, s in zip(tables.loop_ops, stats)]
-    return Trace(plan.times()[:done], out[:done], wall, error, {"loops": loop_stats})
+    trace = Trace(plan.times()[:done], out[:done], wall, error, {"loops": loop_stats})
+    if paced is not None:
+        _, lateness, overrun = paced
+        points = int(np.count_nonzero(~np.isnan(lateness)))  # the points whose wait ended
+        trace.stats["realtime"] = {"speed": float(pacing.speed), "max_lateness": pacing.max_lateness,
+                                   "lateness": lateness[:points], "overrun": overrun[:points].astype(bool)}
+    return trace
+
+
+def _pacing(plan: Plan, pacing) -> tuple | None:
+    """The ``EnginePacing`` of ``pacing`` and the arrays it fills (lateness NaN until a point's
+    wait ends), or None unpaced."""
+    if pacing is None:
+        return None
+    bound = math.inf if pacing.max_lateness is None else float(pacing.max_lateness)
+    if not (math.isfinite(pacing.speed) and pacing.speed > 0) or not bound >= 0:
+        raise ValueError(f"pacing needs a finite speed > 0 and max_lateness >= 0, got speed = "
+                         f"{pacing.speed!r}, max_lateness = {pacing.max_lateness!r}")
+    lateness = np.full(plan.n_steps + 1, np.nan)
+    overrun = np.zeros(plan.n_steps + 1, dtype=np.uint8)
+    struct = _Pacing(float(pacing.speed), bound, lateness.ctypes.data_as(POINTER(c_double)),
+                     overrun.ctypes.data_as(POINTER(c_uint8)))
+    return struct, lateness, overrun
 
 
 run = run_plan  # the name orchestrator.simulate.engine_runner looks for

@@ -9,12 +9,17 @@
  * plan into the tables of EnginePlan (engine.h), and calls engine_new once and engine_advance
  * in chunks (for a progress bar). The system FMU (system_model.c) calls engine_point and
  * engine_step, the two halves of engine_advance, one communication point at a time. All run
- * state lives in the Engine object: no globals.
+ * state lives in the Engine object: no globals. With engine_pace (telecosim run --realtime),
+ * engine_advance waits for each point's deadline on the wall clock; the values computed are
+ * the same.
  */
+#define _POSIX_C_SOURCE 200809L /* clock_nanosleep, CLOCK_MONOTONIC */
+#include <errno.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "engine.h"
 
@@ -36,6 +41,9 @@ struct Engine {
     int64_t point;        /* the communication point being computed (for errors) */
     int64_t substep;      /* the fast group's substep being computed, -1 at the point */
     EngineError error;
+    int paced, pace_started; /* engine_pace was called; its first point has started */
+    EnginePacing pacing;
+    int64_t t0, k0;          /* CLOCK_MONOTONIC (ns) at which point k0, the first paced, started */
 };
 
 /* ------------------------------------------------------------------ Get / Set */
@@ -347,6 +355,57 @@ ENGINE_API int64_t engine_step(Engine *e, int64_t k) {
     return ENGINE_OK;
 }
 
+/* ------------------------------------------------------------------ real-time pacing */
+
+static int64_t monotonic_ns(void) {
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (int64_t)now.tv_sec * 1000000000 + now.tv_nsec;
+}
+
+ENGINE_API int64_t engine_pace(Engine *e, const EnginePacing *pacing) {
+    if (!(pacing->speed > 0.0 && isfinite(pacing->speed)) || !(pacing->max_lateness >= 0.0) ||
+        !pacing->lateness || !pacing->overrun)
+        return -1;
+    e->pacing = *pacing;
+    e->paced = 1;
+    e->pace_started = 0;
+    return ENGINE_OK;
+}
+
+/* Wait for point k's deadline t0 + (k - k0) step / speed and record its lateness and overrun:
+ * 1 to compute the point, 0 when a signal interrupted the wait (point k not started), -1 when
+ * the point is later than max_lateness (ENGINE_LATE). */
+static int pace(Engine *e, int64_t k) {
+    EnginePacing *p = &e->pacing;
+    int64_t deadline, now = monotonic_ns();
+    double offset, lateness;
+    if (!e->pace_started) {
+        e->t0 = now;
+        e->k0 = k;
+        e->pace_started = 1;
+    }
+    offset = (double)(k - e->k0) * e->plan->step / p->speed * 1e9; /* ns after t0 */
+    deadline = offset < 4e18 ? e->t0 + (int64_t)offset : INT64_MAX;
+    p->overrun[k] = now > deadline;
+    if (now < deadline) {
+        struct timespec at = {(time_t)(deadline / 1000000000), (long)(deadline % 1000000000)};
+        if (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &at, NULL) == EINTR) return 0;
+        now = monotonic_ns();
+    }
+    lateness = now > deadline ? (double)(now - deadline) * 1e-9 : 0.0;
+    p->lateness[k] = lateness;
+    if (lateness > p->max_lateness) {
+        e->error.code = ENGINE_LATE;
+        e->error.step = k;
+        e->error.substep = -1;
+        e->error.time = e->plan->start + (double)k * e->plan->step;
+        e->error.value = lateness;
+        return -1;
+    }
+    return 1;
+}
+
 ENGINE_API int64_t engine_advance(Engine *e, int64_t until, double *record) {
     const EnginePlan *p = e->plan;
     int64_t k, j;
@@ -354,6 +413,11 @@ ENGINE_API int64_t engine_advance(Engine *e, int64_t until, double *record) {
     if (until > p->n_steps + 1) until = p->n_steps + 1;
     for (k = e->next; k < until; k++) {
         double *row = record + k * p->n_record;
+        if (e->paced) {
+            int go = pace(e, k);
+            if (go < 0) return e->error.code;
+            if (go == 0) return ENGINE_OK; /* a signal: the caller handles it, then goes on */
+        }
         if (engine_point(e, k) != ENGINE_OK) return e->error.code;
         for (j = 0; j < p->n_record; j++) row[j] = e->values[p->record[j]];
         e->next = k + 1;

@@ -24,7 +24,8 @@ enum {
     ENGINE_FMU_ERROR = 1, /* an FMI call returned a status other than fmi2OK and fmi2Warning */
     ENGINE_NO_CONVERGENCE = 2, /* Newton reached max_iterations with the residual above tolerance */
     ENGINE_SINGULAR = 3,    /* a zero pivot in the loop Jacobian's LU factorisation */
-    ENGINE_SIGNAL = 4       /* a value read or about to be set failed fabs(v) <= bound */
+    ENGINE_SIGNAL = 4,      /* a value read or about to be set failed fabs(v) <= bound */
+    ENGINE_LATE = 5         /* a paced point started more than max_lateness after its deadline */
 };
 
 /* One FMU instance: its component handle and the three functions the loop calls. */
@@ -88,6 +89,17 @@ typedef struct {
     int64_t newton_iterations, jacobians, max_iterations_per_point;
 } EngineLoopStats;
 
+/* Real-time pacing of engine_advance (engine_pace). Point k's deadline is t0 + k * step / speed
+ * on CLOCK_MONOTONIC, t0 the start of the first paced point; its lateness is the wall time its
+ * work starts at minus its deadline (>= 0). */
+typedef struct {
+    double speed;        /* simulated seconds per wall-clock second, > 0 */
+    double max_lateness; /* s: a later point stops the run with ENGINE_LATE; INFINITY: no bound */
+    double *lateness;    /* n_steps + 1 entries: point k's lateness, s (untouched: not reached) */
+    uint8_t *overrun;    /* n_steps + 1 entries: 1 when point k's deadline had passed before the
+                            engine came to wait for it (the previous point's work overran) */
+} EnginePacing;
+
 /* The run state of one plan (engine.c); all of it lives in this object: no globals. */
 typedef struct Engine Engine;
 
@@ -111,9 +123,20 @@ ENGINE_API int64_t engine_step(Engine *e, int64_t k);
 /* Compute communication points next .. until-1: each point (engine_point), its record row
  * (record[k * n_record + j]), then, unless it is the last point n_steps, every FMU's step
  * (engine_step). Returns ENGINE_OK or the error code; the number of completed rows is
- * engine_rows. */
+ * engine_rows. Paced (engine_pace), each point first waits for its deadline, and a signal
+ * during the wait returns ENGINE_OK early, with fewer rows. */
 ENGINE_API int64_t engine_advance(Engine *e, int64_t until, double *record);
 ENGINE_API int64_t engine_rows(const Engine *e);
+
+/* Pace the following engine_advance calls to the wall clock (pacing is copied; its arrays must
+ * live as long as the run): each point waits for its deadline (clock_nanosleep, TIMER_ABSTIME:
+ * absolute deadlines, no drift), its lateness and overrun are recorded, and a lateness above
+ * max_lateness stops the run with ENGINE_LATE at that point (error.value: the lateness). A
+ * signal that interrupts the wait returns from engine_advance with ENGINE_OK before that point
+ * (the caller sees it). Returns ENGINE_OK, or -1 for a speed that is not finite and > 0, a
+ * max_lateness that is NaN or < 0, or a NULL array. The system FMU does not pace (its importer
+ * owns time). */
+ENGINE_API int64_t engine_pace(Engine *e, const EnginePacing *pacing);
 ENGINE_API void engine_error(const Engine *e, EngineError *out);
 
 #endif
