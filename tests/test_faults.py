@@ -242,8 +242,8 @@ def test_simulate_raises_an_interrupt_with_the_rows(fmus, monkeypatch):
 
     real = api.engine_runner
 
-    def interrupted_runner(engine):
-        run, name = real(engine)
+    def interrupted_runner(engine, realtime=False):
+        run, name = real(engine, realtime)
 
         def interrupt(plan, progress):
             trace = run(plan, progress)
