@@ -20,10 +20,10 @@ def engine_runner(engine: str = "auto", realtime: bool = False):
     if engine not in ENGINES:
         raise ConfigError(f"unknown engine {engine!r}.", "--engine", fix=f"use one of {', '.join(ENGINES)}.")
     if engine == "python" and realtime:
-        raise ConfigError("the Python reference master does not pace a run to the wall clock (some 80 "
-                          "times slower than the compiled engine, it leaves a 1 kHz loop little or "
-                          "no slack: docs/performance.md, \"Real-time pacing\").", "--realtime",
-                          fix="use --engine compiled (or auto) with --realtime.")
+        raise ConfigError("the Python reference master does not pace a run to the wall clock (it runs "
+                          "the shipped eye loop at 0.8 to 5 x real time at 1 kHz, as the machine's "
+                          "load goes: it cannot be relied on to keep 1 kHz; docs/performance.md).",
+                          "--realtime", fix="use --engine compiled (or auto) with --realtime.")
     if engine == "python":
         return master.run, "python"
     try:

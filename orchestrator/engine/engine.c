@@ -19,6 +19,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
 #include <time.h>
 
 #include "engine.h"
@@ -44,6 +45,7 @@ struct Engine {
     int paced, pace_started; /* engine_pace was called; its first point has started */
     EnginePacing pacing;
     int64_t t0, k0;          /* CLOCK_MONOTONIC (ns) at which point k0, the first paced, started */
+    int timer_slack;         /* the thread's timer slack (ns) before engine_pace, restored by engine_free */
 };
 
 /* ------------------------------------------------------------------ Get / Set */
@@ -243,6 +245,7 @@ static int solve_loop(Engine *e, int64_t index, double t) {
 ENGINE_API void engine_free(Engine *e) {
     int64_t k;
     if (!e) return;
+    if (e->paced && e->timer_slack > 0) prctl(PR_SET_TIMERSLACK, (unsigned long)e->timer_slack, 0, 0, 0);
     if (e->loops)
         for (k = 0; k < e->plan->n_loops; k++) {
             LoopState *s = &e->loops[k];
@@ -370,6 +373,9 @@ ENGINE_API int64_t engine_pace(Engine *e, const EnginePacing *pacing) {
     e->pacing = *pacing;
     e->paced = 1;
     e->pace_started = 0;
+    /* the kernel may defer a timer's wake-up by the thread's slack (50 us by default): 1 ns */
+    e->timer_slack = prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0);
+    prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);
     return ENGINE_OK;
 }
 
