@@ -139,6 +139,21 @@ def test_ctrl_c_during_a_paced_run_keeps_the_rows(fmus):
     assert rows < plan.n_steps + 1 and trace.data.tobytes() == free.data[:rows].tobytes()
 
 
+def test_the_thread_timer_slack_is_restored_after_a_paced_run(fmus):
+    """Paced, the engine sets the thread's timer slack to 1 ns (prctl); engine_free restores it."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    PR_SET_TIMERSLACK, PR_GET_TIMERSLACK = 29, 30  # <linux/prctl.h>
+    before = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+    libc.prctl(PR_SET_TIMERSLACK, 123_000, 0, 0, 0)  # a value the engine does not set
+    try:
+        run(plan_of(EYE, "simulation.stop=0.01"), Realtime(speed=1.0))
+        assert libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0) == 123_000
+    finally:
+        libc.prctl(PR_SET_TIMERSLACK, before, 0, 0, 0)
+
+
 @pytest.mark.parametrize("pacing", [Realtime(float("nan")), Realtime(0.0), Realtime(1.0, -1.0)])
 def test_run_plan_refuses_a_pacing_the_engine_cannot_keep(fmus, pacing):
     plan = plan_of()
