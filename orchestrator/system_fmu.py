@@ -42,7 +42,7 @@ from .build import (CFLAGS, COMMON_DIR, FMI_HEADER_FILES, FMI_HEADERS, BuildErro
                     compiler_flags, run_compiler)
 from .config import ConfigError
 from .outputs import refuse_replacing_archive
-from .engine import Tables
+from .engine import OpKind, Tables
 from .graph import feedthrough_graph
 from .plan import PERTURBATION, STALL_RATIO, make_plan
 from .spec import Spec, Variable, assign_value_references, c_header, model_description
@@ -149,7 +149,7 @@ def plan_text(plan, system, spec: Spec, folders: dict) -> str:
     lines.append(f"vrs {len(tables.vrs)} " + " ".join(map(str, tables.vrs)))
     names = [""] * len(tables.vrs)  # the variable of each vrs entry, for the fault messages
     for kind, instance, count, offset in tables.ops:
-        if kind != 2:  # Get/Set (OP_LOOP's offset is its loop)
+        if kind != OpKind.LOOP:  # Get/Set (a loop's offset is its index in the loops)
             real_names = plan.instances[instance].real_names
             for j in range(offset, offset + count):
                 names[j] = real_names.get(tables.vrs[j], f"vr {tables.vrs[j]}")

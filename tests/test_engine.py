@@ -197,3 +197,21 @@ def test_an_inconsistent_plan_is_refused_before_the_c_code_runs(fmus, damage):
     with pytest.raises(ValueError, match="inconsistent plan"):
         run_with(plan, run_plan)
 
+
+
+def test_the_python_enums_mirror_engine_h():
+    """Every named code of engine.h (``enum EngineOpKind``, ``EngineCode``, ``EngineFunction``)
+    has its Python IntEnum member of the same value, and no member is missing on either side
+    (the header parsed as text: the names and values as the C compiler reads them)."""
+    import re
+
+    text = library.HEADER.read_text()
+    mirrors = {"EngineOpKind": (engine.OpKind, "OP_"), "EngineCode": (engine.Code, "ENGINE_"),
+               "EngineFunction": (engine.Function, "FN_")}
+    for tag, (python, prefix) in mirrors.items():
+        body = re.search(rf"enum {tag}\s*{{(.*?)}};", text, re.S)
+        assert body, f"enum {tag} is not in engine.h"
+        body = re.sub(r"/\*.*?\*/", "", body.group(1), flags=re.S)
+        in_c = {name.removeprefix(prefix): int(value)
+                for name, value in re.findall(r"(\w+)\s*=\s*(\d+)", body)}
+        assert in_c == {member.name: member.value for member in python}, tag

@@ -28,6 +28,7 @@ import math
 import sys
 import time as _time
 from ctypes import POINTER, Structure, c_double, c_int64, c_uint, c_uint8, c_void_p
+from enum import IntEnum
 
 import numpy as np
 
@@ -39,9 +40,37 @@ from .library import build_engine, load_engine
 
 __all__ = ["run_plan", "run", "available", "build_engine"]
 
-OP_GET, OP_SET, OP_LOOP = 0, 1, 2
-ENGINE_OK, ENGINE_FMU_ERROR, ENGINE_NO_CONVERGENCE, ENGINE_SINGULAR, ENGINE_SIGNAL, ENGINE_LATE = range(6)  # engine.h
-FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
+
+
+class OpKind(IntEnum):
+    """``EngineOp.kind`` (``enum EngineOpKind`` of ``engine.h``: ``OP_GET`` ...)."""
+
+    GET = 0
+    SET = 1
+    LOOP = 2
+
+
+class Code(IntEnum):
+    """What an engine call returned (``enum EngineCode`` of ``engine.h``: ``ENGINE_OK`` ...)."""
+
+    OK = 0
+    FMU_ERROR = 1
+    NO_CONVERGENCE = 2
+    SINGULAR = 3
+    SIGNAL = 4
+    LATE = 5
+
+
+class Function(IntEnum):
+    """``EngineError.function`` (``enum EngineFunction`` of ``engine.h``: ``FN_GET_REAL`` ...)."""
+
+    GET_REAL = 0
+    SET_REAL = 1
+    DO_STEP = 2
+
+
+FMI_NAMES = {Function.GET_REAL: "fmi2GetReal", Function.SET_REAL: "fmi2SetReal",
+             Function.DO_STEP: "fmi2DoStep"}
 CHUNK = 10_000  # communication points per call into C (between progress-bar updates)
 PACED_CHUNK_S = 0.1  # paced: wall seconds per call into C (a Ctrl-C is noticed between calls)
 
@@ -128,7 +157,7 @@ class Tables:
             out = []
             for op in point:
                 if isinstance(op, SolveLoop):
-                    out.append((OP_LOOP, 0, 0, len(loop_ops)))
+                    out.append((OpKind.LOOP, 0, 0, len(loop_ops)))
                     loop_ops.append(op)
                 else:
                     out.append(self._call(op))
@@ -164,7 +193,7 @@ class Tables:
         offset = len(self.slots)
         self.vrs.extend(op.vrs)
         self.slots.extend(op.slots)
-        return (OP_GET if isinstance(op, Get) else OP_SET, op.instance, len(op.vrs), offset)
+        return (OpKind.GET if isinstance(op, Get) else OpKind.SET, op.instance, len(op.vrs), offset)
 
     def check(self, plan: Plan) -> None:
         """Refuse indices that would make the C code read or write out of bounds (where the
@@ -175,7 +204,7 @@ class Tables:
         slots = [*self.slots, *(int(s) for s in plan.record)]
         if any(not 0 <= s < n for s in slots):
             raise ValueError(f"inconsistent plan: a slot index outside 0 .. {n - 1}")
-        instances = [*plan.do_step, *self.group_steps, *(op[1] for op in self.ops if op[0] != OP_LOOP)]
+        instances = [*plan.do_step, *self.group_steps, *(op[1] for op in self.ops if op[0] != OpKind.LOOP)]
         if any(not 0 <= i < count for i in instances):
             raise ValueError(f"inconsistent plan: an instance index outside 0 .. {count - 1}")
         if any(n < 1 for n, *_ in self.groups):
@@ -211,24 +240,25 @@ def _error(plan: Plan, tables: Tables, error: _Error, pacing=None) -> Exception:
     from fmpy.fmi1 import FMICallException
 
     substep = error.substep if error.substep >= 0 else None
-    if error.code == ENGINE_LATE:
+    if error.code == Code.LATE:
         return LateError(error.step, error.time, error.value, pacing.max_lateness, pacing.speed)
-    if error.code == ENGINE_SIGNAL:
+    if error.code == Code.SIGNAL:
         _, instance, _, offset = tables.ops[error.op]
         return signal_error(plan, instance, tables.vrs[offset + error.position],
-                            error.function == 0, error.value, error.step, error.time, substep)
-    if error.code == ENGINE_FMU_ERROR:
+                            error.function == Function.GET_REAL, error.value, error.step, error.time,
+                            substep)
+    if error.code == Code.FMU_ERROR:
         inst = plan.instances[error.instance]
-        function = FUNCTIONS[error.function]
+        function = FMI_NAMES[Function(error.function)]
         messages = list(inst.messages) or [str(FMICallException(function, error.status))]
         names = ()
-        if error.function != 2:  # the variables of the failed Get/Set
+        if error.function != Function.DO_STEP:  # the variables of the failed Get/Set
             _, _, count, offset = tables.ops[error.op]
             names = [inst.real_names[vr] for vr in tables.vrs[offset:offset + count]]
         return FMUError(inst.name, function, messages, error.time, error.step, error.status, names,
                         substep)
     op = tables.loop_ops[error.loop]
-    if error.code == ENGINE_SINGULAR:
+    if error.code == Code.SINGULAR:
         return LoopError.singular(op.signals, error.time)
     return LoopError.no_convergence(op.signals, error.time, error.residual, op.tolerance,
                                     error.iterations)
@@ -288,7 +318,7 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
     if not engine:
         raise MemoryError("the compiled master could not allocate its run state")
     if paced is not None:
-        if lib.engine_pace(engine, ctypes.byref(paced[0])) != ENGINE_OK:
+        if lib.engine_pace(engine, ctypes.byref(paced[0])) != Code.OK:
             lib.engine_free(engine)
             raise ValueError(f"engine_pace refused speed = {pacing.speed!r}, max_lateness = "
                              f"{pacing.max_lateness!r}")
@@ -297,13 +327,13 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
     bar = tqdm(total=plan.n_steps, unit="step", mininterval=0.5) if progress else None
     error = None
     try:
-        code, done = ENGINE_OK, 0
-        while code == ENGINE_OK and done < plan.n_steps + 1:
+        code, done = Code.OK, 0
+        while code == Code.OK and done < plan.n_steps + 1:
             code = lib.engine_advance(engine, done + chunk, out.ctypes.data)
             done = lib.engine_rows(engine)
             if bar is not None:
                 bar.update(min(done, plan.n_steps) - bar.n)
-        if code != ENGINE_OK:
+        if code != Code.OK:
             details = _Error()
             lib.engine_error(engine, ctypes.byref(details))
             error = _error(plan, tables, details, pacing)

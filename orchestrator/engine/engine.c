@@ -54,7 +54,7 @@ struct Engine {
 static int out_of_bound(Engine *e, const EngineOp *op, size_t k, double v, double t) {
     e->error.code = ENGINE_SIGNAL;
     e->error.instance = op->instance;
-    e->error.function = op->kind == OP_GET ? 0 : 1;
+    e->error.function = op->kind == OP_GET ? FN_GET_REAL : FN_SET_REAL;
     e->error.op = op - e->plan->ops;
     e->error.position = (int64_t)k;
     e->error.value = v;
@@ -92,7 +92,7 @@ static int run_call(Engine *e, const EngineOp *op, double t) {
     }
     e->error.code = ENGINE_FMU_ERROR;
     e->error.instance = op->instance;
-    e->error.function = op->kind == OP_GET ? 0 : 1;
+    e->error.function = op->kind == OP_GET ? FN_GET_REAL : FN_SET_REAL;
     e->error.op = op - p->ops;
     e->error.status = status;
     e->error.step = e->point;
@@ -314,7 +314,7 @@ static int do_steps(Engine *e, const int64_t *list, int64_t count, int64_t k, do
         if (status != fmi2OK && status != fmi2Warning) {
             e->error.code = ENGINE_FMU_ERROR;
             e->error.instance = list[i];
-            e->error.function = 2;
+            e->error.function = FN_DO_STEP;
             e->error.status = status;
             e->error.step = k;
             e->error.substep = e->substep;

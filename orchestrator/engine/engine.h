@@ -17,9 +17,16 @@
 #define ENGINE_API __attribute__((visibility("default")))
 #endif
 
-enum { OP_GET = 0, OP_SET = 1, OP_LOOP = 2 };
+/* The codes shared with Python are named on both sides: orchestrator/engine/__init__.py mirrors
+ * each enum below as an IntEnum (OpKind, Code, Function; tests/test_engine.py parses this file). */
 
-enum {
+/* EngineOp.kind */
+enum EngineOpKind { OP_GET = 0, OP_SET = 1, OP_LOOP = 2 };
+
+/* EngineError.function: the FMI function that failed */
+enum EngineFunction { FN_GET_REAL = 0, FN_SET_REAL = 1, FN_DO_STEP = 2 };
+
+enum EngineCode {
     ENGINE_OK = 0,        /* the run reached the requested point */
     ENGINE_FMU_ERROR = 1, /* an FMI call returned a status other than fmi2OK and fmi2Warning */
     ENGINE_NO_CONVERGENCE = 2, /* Newton reached max_iterations with the residual above tolerance */
@@ -77,7 +84,7 @@ typedef struct {
 typedef struct {
     int64_t code, instance, loop, status, iterations;
     double time, residual;
-    int64_t function; /* 0 fmi2GetReal, 1 fmi2SetReal, 2 fmi2DoStep */
+    int64_t function; /* FN_GET_REAL, FN_SET_REAL or FN_DO_STEP */
     int64_t step;     /* the communication point k */
     int64_t op;       /* Get/Set failures: index of the op in EnginePlan.ops */
     int64_t position; /* ENGINE_SIGNAL: index of the value in the op; value: the value */

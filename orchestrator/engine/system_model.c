@@ -824,7 +824,7 @@ static void op_variables(const System *s, const EngineError *e, char *out, size_
     size_t used = 0;
     int64_t j;
     out[0] = 0;
-    if (e->function == 2 || size < 4) return;
+    if (e->function == FN_DO_STEP || size < 4) return;
     used += (size_t)snprintf(out, size, " (");
     for (j = 0; j < op->count && used + 3 < size; j++)
         used += (size_t)snprintf(out + used, size - used, "%s%s", j ? ", " : "",
@@ -835,7 +835,8 @@ static void op_variables(const System *s, const EngineError *e, char *out, size_
 /* log what stopped the master, in the words of orchestrator.plan's FMUError, SignalError and
  * LoopError (the nested FMU's own messages came through the logger) */
 static int engine_failed(Component *c, System *s) {
-    static const char *functions[] = {"fmi2GetReal", "fmi2SetReal", "fmi2DoStep"};
+    static const char *functions[] = {[FN_GET_REAL] = "fmi2GetReal", [FN_SET_REAL] = "fmi2SetReal",
+                                      [FN_DO_STEP] = "fmi2DoStep"};
     EngineError e;
     char at[96]; /* "at step K (t = T s)", ", substep J" in a fast group's substep (plan.py) */
     engine_error(s->engine, &e);
@@ -853,7 +854,7 @@ static int engine_failed(Component *c, System *s) {
     } else if (e.code == ENGINE_SIGNAL) {
         const EngineOp *op = &s->ops[e.op];
         const char *instance = s->nested[e.instance].name, *variable = s->vr_names[op->offset + e.position];
-        int output = e.function == 0;
+        int output = e.function == FN_GET_REAL;
         if (isfinite(e.value))
             log_error(c, "%s %s.%s = %.17g %s: |%s| exceeds simulation.divergence_bound = %g: the "
                       "loop diverges", output ? "output" : "input", instance, variable, e.value, at,
