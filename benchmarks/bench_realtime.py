@@ -1,7 +1,7 @@
-"""Real-time pacing of the compiled engine: steps per second paced against as fast as possible.
+"""Real-time pacing of the compiled master: steps per second paced against as fast as possible.
 
 Runs a system config (default ``configs/eye_surgery.toml`` as shipped: 7 FMUs, 10 s at 1 ms,
-the hand and the device at step/10) through the compiled engine
+the hand and the device at step/10) through the compiled master
 
 - as fast as possible (:func:`orchestrator.engine.run_plan`; median of ``--repeat`` runs),
 - paced to the wall clock at each ``--speed`` (``run_plan(..., pacing=Realtime(speed))``, one

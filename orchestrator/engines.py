@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from .config import ConfigError
 
-#: ``auto``: the compiled engine when it is available, else the Python reference master.
+#: ``auto``: the compiled master when it is available, else the Python reference master.
 ENGINES = ("auto", "compiled", "python")
 
 
 def engine_runner(engine: str = "auto", realtime: bool = False):
     """The ``run(plan, progress) -> Trace`` function of an engine, and its name.
 
-    ``auto`` takes the compiled engine (:mod:`orchestrator.engine`) when it imports and
+    ``auto`` takes the compiled master (:mod:`orchestrator.engine`) when it imports and
     reports itself available, else the Python reference master. ``realtime``: a paced run
-    (``run(plan, progress, pacing=...)``), which only the compiled engine does.
+    (``run(plan, progress, pacing=...)``), which only the compiled master does.
     """
     from . import master
 
@@ -37,7 +37,7 @@ def engine_runner(engine: str = "auto", realtime: bool = False):
     if available:
         return compiled.run, "compiled"
     if engine == "compiled" or realtime:
-        raise ConfigError(f"the compiled engine is not available ({why}).", "--engine",
+        raise ConfigError(f"the compiled master is not available ({why}).", "--engine",
                           fix="build the engine (see docs/performance.md)"
                           + (" (--realtime needs it)." if realtime else ", or use --engine python."))
     return master.run, "python"

@@ -1,6 +1,6 @@
 """The readable Python reference master: executes a :class:`~orchestrator.plan.Plan` through fmpy.
 
-It follows the contract in :mod:`orchestrator.plan` to the letter (the compiled engine must
+It follows the contract in :mod:`orchestrator.plan` to the letter (the compiled master must
 reproduce its numbers bit for bit): at every communication point the plan's operations make
 all signals consistent (algebraic loops solved by Newton's method), the record row is copied,
 then every FMU steps (a fast group's in substeps, plan.py "Multi-rate").

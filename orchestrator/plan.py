@@ -2,7 +2,7 @@
 
 A :class:`Plan` is made from a validated system by :func:`make_plan` and
 executed by two masters that must give **bit-identical** results: the readable Python
-reference (:mod:`orchestrator.master`) and the compiled engine (:mod:`orchestrator.engine`).
+reference (:mod:`orchestrator.master`) and the compiled master (:mod:`orchestrator.engine`).
 This docstring is the contract between them. :func:`explain` prints a plan as text
 (``telecosim run --explain``).
 

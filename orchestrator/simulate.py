@@ -154,7 +154,7 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         computed before the failure); otherwise return the partial result with ``error`` set.
     realtime : bool
         Pace the run to the wall clock as the system's ``[simulation.realtime]`` says
-        (:class:`~orchestrator.system.Realtime`; the compiled engine only): the values are
+        (:class:`~orchestrator.system.Realtime`; the compiled master only): the values are
         those of an unpaced run, the summary's ``realtime`` holds the lateness.
 
     Returns

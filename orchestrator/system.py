@@ -204,7 +204,7 @@ class Export:
 @dataclass(frozen=True)
 class Realtime:
     """``[simulation.realtime]``: how a real-time run (``telecosim run --realtime``) paces the
-    compiled engine to the wall clock (docs/orchestrator.md, "Real-time pacing").
+    compiled master to the wall clock (docs/orchestrator.md, "Real-time pacing").
 
     Attributes
     ----------

@@ -153,7 +153,7 @@ STEP_RESPONSE = ['components.human.profile="step"', "components.human.t_start=0.
 def test_shipped_loops_settle_over_long_runs(fmus, config):
     """A step of the intended position, then 60 s: the handle's velocity must decay to the
     rounding floor and stay there (a spectral radius of 1.0004 per step would grow it by e^24
-    over these 60,000 steps at 1 ms). The compiled engine is used when available."""
+    over these 60,000 steps at 1 ms). The compiled master is used when available."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = simulate(CONFIGS / config, STEP_RESPONSE + ["simulation.stop=60.0"], raise_errors=False)

@@ -49,7 +49,7 @@ def out_option(default_help: str = "[output] dir of the config, else out/<config
 
 engine_option = click.option(
     "--engine", type=click.Choice(ENGINES), default="auto", show_default=True,
-    help="auto: the compiled engine when available, else python (both give identical numbers).")
+    help="auto: the compiled master when available, else python (both give identical numbers).")
 
 
 def cluster_options(func):

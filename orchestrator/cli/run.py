@@ -21,7 +21,7 @@ def _report(result, out: Path) -> None:
         click.echo(f"warning: {warning}", err=True)
     rate = s["steps_per_second"]
     click.echo(f"{s['steps']} steps of {s['step']:g} s ({s['simulated_time_s']:g} s simulated) in "
-               f"{s['stepping_time_s']:.3g} s with the {s['engine']} engine"
+               f"{s['stepping_time_s']:.3g} s with the {s['engine']} master"
                + (f": {rate:,.0f} steps/s, {s['real_time_factor']:.3g} x real time" if rate else ""))
     channel = s["energy_J"].get("channel")
     if channel and s["channel_passive"] is not None:
@@ -93,7 +93,7 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False, real
               help="Print the plan (instances and their steps, the point's operations, loops, "
                    "fast groups' substeps) and exit without running.")
 @click.option("--realtime", is_flag=True,
-              help="Pace each communication point to the wall clock (compiled engine; "
+              help="Pace each communication point to the wall clock (compiled master; "
                    "[simulation.realtime]); the values are those of an unpaced run.")
 @click.option("--speed", type=float, default=None,
               help="With --realtime: simulated seconds per wall-clock second (default 1; "
