@@ -180,6 +180,10 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
 
         error = exc if isinstance(exc, FMUError) else Interrupted(0, plan.start)
         trace = Trace(plan.times()[:0], np.zeros((0, len(plan.record))), 0.0, error)
+        if realtime:  # paced, no point reached
+            trace.stats["realtime"] = {"speed": system.realtime.speed, "lateness": np.zeros(0),
+                                       "max_lateness": system.realtime.max_lateness,
+                                       "overrun": np.zeros(0, dtype=bool)}
     finally:
         fatal = error.instance if getattr(error, "status", None) == FMI2_FATAL else None
         plan.free(fatal=(fatal,) if fatal else ())

@@ -27,7 +27,7 @@ def _report(result, out: Path) -> None:
     if channel and s["channel_passive"] is not None:
         click.echo(f"channel energy E(T) = {channel['final']:.4g} J, min E(t) = {channel['min']:.4g} J"
                    f" ({'passive' if s['channel_passive'] else 'ACTIVE: E(t) < 0'})")
-    paced = s.get("realtime")
+    paced = s["realtime"]
     if paced:
         def ms(value):
             return "-" if value is None else f"{value * 1e3:.3g} ms"

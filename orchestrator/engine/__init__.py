@@ -318,10 +318,10 @@ def run_plan(plan: Plan, progress: bool | None = None, out: np.ndarray | None = 
     if not engine:
         raise MemoryError("the compiled master could not allocate its run state")
     if paced is not None:
-        if lib.engine_pace(engine, ctypes.byref(paced[0])) != Code.OK:
+        if lib.engine_pace(engine, ctypes.byref(paced[0])) != Code.OK:  # it checks the numbers
             lib.engine_free(engine)
-            raise ValueError(f"engine_pace refused speed = {pacing.speed!r}, max_lateness = "
-                             f"{pacing.max_lateness!r}")
+            raise ValueError(f"pacing needs a finite speed > 0 and max_lateness >= 0, got speed = "
+                             f"{pacing.speed!r}, max_lateness = {pacing.max_lateness!r}")
         chunk = max(1, int(PACED_CHUNK_S * pacing.speed / plan.step))
     began = _time.perf_counter()  # the stepping loop, as in the Python master
     bar = tqdm(total=plan.n_steps, unit="step", mininterval=0.5) if progress else None
@@ -364,9 +364,6 @@ def _pacing(plan: Plan, pacing) -> tuple | None:
     if pacing is None:
         return None
     bound = math.inf if pacing.max_lateness is None else float(pacing.max_lateness)
-    if not (math.isfinite(pacing.speed) and pacing.speed > 0) or not bound >= 0:
-        raise ValueError(f"pacing needs a finite speed > 0 and max_lateness >= 0, got speed = "
-                         f"{pacing.speed!r}, max_lateness = {pacing.max_lateness!r}")
     lateness = np.full(plan.n_steps + 1, np.nan)
     overrun = np.zeros(plan.n_steps + 1, dtype=np.uint8)
     struct = _Pacing(float(pacing.speed), bound, lateness.ctypes.data_as(POINTER(c_double)),

@@ -370,12 +370,12 @@ ENGINE_API int64_t engine_pace(Engine *e, const EnginePacing *pacing) {
     if (!(pacing->speed > 0.0 && isfinite(pacing->speed)) || !(pacing->max_lateness >= 0.0) ||
         !pacing->lateness || !pacing->overrun)
         return -1;
+    /* the kernel may defer a timer's wake-up by the thread's slack (50 us by default): 1 ns */
+    if (!e->paced) e->timer_slack = prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0);
+    prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);
     e->pacing = *pacing;
     e->paced = 1;
     e->pace_started = 0;
-    /* the kernel may defer a timer's wake-up by the thread's slack (50 us by default): 1 ns */
-    e->timer_slack = prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0);
-    prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0);
     return ENGINE_OK;
 }
 
