@@ -14,7 +14,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
 3. **co-simulation**: :mod:`.system` (a validated config), :mod:`.checks_section` (its
    ``[checks]``, read with it), :mod:`.plan` (what the masters
    execute), :mod:`.master` and :mod:`.engine` (Python and compiled masters),
-   :mod:`.engines`, :mod:`.results`, :mod:`.simulate` (the API), :mod:`.transparency`.
+   :mod:`.master_choice` (which of the two runs, by ``--engine``), :mod:`.results`,
+   :mod:`.simulate` (the API), :mod:`.transparency`.
 4. **applications**: :mod:`.case` (a config as an analysis case), :mod:`.validate`,
    :mod:`.ssp`, :mod:`.system_fmu` (a system as one FMU), :mod:`.study`, :mod:`.checks` (a
    config's ``[checks]``, ``telecosim check``), :mod:`.experiment` (the Section 6 experiment),
@@ -31,7 +32,7 @@ __version__ = "0.1.0"
 LAYERS = (
     ("paths", "config", "outputs", "spec", "fmu", "graph"),
     ("build", "analysis", "optimize", "identify"),
-    ("system", "checks_section", "plan", "master", "engine", "engines", "results", "simulate",
+    ("system", "checks_section", "plan", "master", "engine", "master_choice", "results", "simulate",
      "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "showcase",
      "verdict", "stability_map"),

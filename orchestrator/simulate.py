@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import Document, apply_overrides, load_document, located
-from .engines import engine_runner
+from .master_choice import engine_runner
 from .plan import FMI2_FATAL, FMUError, Interrupted, LateError, LoopError, SignalError, make_plan
 from .system import System, system_from_document
 from . import results as _results

@@ -20,7 +20,7 @@ from click.testing import CliRunner
 from orchestrator.cli import main
 from orchestrator.config import ConfigError
 from orchestrator.engine import run_plan
-from orchestrator.engines import engine_runner
+from orchestrator.master_choice import engine_runner
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.plan import Interrupted, LateError, make_plan
 from orchestrator.results import summary_realtime

@@ -9,7 +9,7 @@ import sys
 import click
 
 from ..config import ConfigError
-from ..engines import ENGINES
+from ..master_choice import ENGINES
 
 
 def user_errors(func):

@@ -319,7 +319,7 @@ def _check_cosim(doc, task, system) -> None:
     """The cosim options name signals the run records and valid settings (else every point
     would fail the same way after its co-simulation)."""
     from ..results import energy_signals
-    from ..engines import ENGINES
+    from ..master_choice import ENGINES
 
     recorded = {".".join(s) for s in system.record + energy_signals(system)}
     settling = task.get("settling", {})

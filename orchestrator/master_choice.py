@@ -1,4 +1,6 @@
-"""The two masters that run a co-simulation plan, by name (the one list every command uses)."""
+"""The choice of master: which of the two that run a co-simulation plan (the compiled master,
+:mod:`orchestrator.engine`, and the Python reference master, :mod:`orchestrator.master`) a
+command uses, by the name ``--engine`` gives (the one list every command uses)."""
 
 from __future__ import annotations
 
