@@ -7,18 +7,10 @@ only ``check`` needs (every point of every ``over`` axis, the analysis case).
 
 Each check is a table ``[checks.NAME]`` (``NAME``: letters, digits, ``_`` and ``-``; it names
 the JUnit test case). ``kind`` says what it asserts; it may be left out when the name is itself
-a kind (``[checks.passive]``). The keys of each kind (docs/ci.md has the full reference)::
-
-    stable        expect ("stable" | "unstable"), max_radius | min_radius, method
-                  ("auto" | "sampled" | "run"), run_for, max_growth | min_growth
-    passive       energy ("channel" or a power port), tol
-    transparency  limit, source ("cosim" | "eq7"), at (rad/s list or "excitation"), band, n,
-                  t_from, velocity, force
-    cost          limit
-    bounded       signal, measure ("peak" | "rms" | "final"), min, max, t_from
-    golden        file, signals, atol, rtol, tolerance
-
-and every kind may have ``set`` (``DOTTED.PATH=VALUE`` strings, applied for this check only) and
+a kind (``[checks.passive]``). A kind is one :class:`Kind` record of :data:`KINDS` (its keys,
+the parser of its options, its limit as printed, what it reads of its point, the signals its
+co-simulation records, and its measurement); docs/ci.md has the full reference of their keys.
+Every kind may have ``set`` (``DOTTED.PATH=VALUE`` strings, applied for this check only) and
 ``over`` (one axis: ``path`` or ``paths`` with ``values``, ``linspace`` or ``logspace``; the check
 must hold at every value). A misspelt kind, key, signal, energy or path, a value of the wrong
 type and an assignment the config refuses are :class:`~orchestrator.config.ConfigError` naming
@@ -42,25 +34,15 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from .config import ConfigError, Document, apply_overrides, set_path
 from .results import channel_group, energy_signals, power_ports
 
-KINDS = ("stable", "passive", "transparency", "cost", "bounded", "golden")
 #: Keys every check may have.
 COMMON_KEYS = ("kind", "set", "over")
-#: The keys of each kind, besides the common ones.
-KIND_KEYS = {
-    "stable": ("expect", "max_radius", "min_radius", "method", "run_for", "max_growth",
-               "min_growth"),
-    "passive": ("energy", "tol"),
-    "transparency": ("limit", "source", "at", "band", "n", "t_from", "velocity", "force"),
-    "cost": ("limit",),
-    "bounded": ("signal", "measure", "min", "max", "t_from"),
-    "golden": ("file", "signals", "atol", "rtol", "tolerance"),
-}
 OVER_KEYS = ("name", "path", "paths", "values", "linspace", "logspace")
 MEASURES = ("peak", "rms", "final")
 STABLE_METHODS = ("auto", "sampled", "run")
@@ -69,8 +51,6 @@ GOLDEN_SUFFIXES = (".csv", ".parquet")
 #: The study store's own columns: an axis may not be called like them.
 RESERVED_AXIS_NAMES = ("point_id", "status", "error", "traceback", "seed", "started",
                        "duration_s", "worker", "checks")
-#: The kinds that read a co-simulation of the point, the analysis case, the sampled loop.
-COSIM_KINDS = ("passive", "bounded", "golden")
 NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
 #: The most points an axis may have (each is a sampled loop, an analysis or a run) and a band
 #: of eq. (7) may have: more is refused before any work (issue 11: nothing unbounded).
@@ -120,40 +100,67 @@ class Check:
         return f"checks.{self.name}"
 
     @property
+    def reads(self) -> tuple:
+        """What it reads of its point (:attr:`Kind.reads`)."""
+        return KINDS[self.kind].reads(self.options)
+
+    @property
     def cosim(self) -> bool:
         """Whether it reads a co-simulation of its point (``stable`` may need one: a long
         run of its own when the loop is not linear)."""
-        return self.kind in COSIM_KINDS or (self.kind == "transparency"
-                                            and self.options["source"] == "cosim")
+        return "run" in self.reads
 
     def limit_text(self) -> str:
         """The limit, as the report prints it."""
-        o = self.options
-        if self.kind == "stable":
-            return (f"rho < {o['max_radius']:g}" if o["expect"] == "stable"
-                    else f"rho > {o['min_radius']:g}")
-        if self.kind == "passive":
-            return f"min E >= {-o['tol']:g} J"
-        if self.kind in ("transparency", "cost"):
-            return f"{'error' if self.kind == 'transparency' else 'J'} <= {o['limit']:g}"
-        if self.kind == "bounded":
-            low, high = o.get("min"), o.get("max")
-            if low is not None and high is not None:
-                return f"{low:g} <= {o['measure']} <= {high:g}"
-            return f"{o['measure']} <= {high:g}" if high is not None else f"{o['measure']} >= {low:g}"
-        return "|x - ref| <= atol + rtol |ref|"
+        return KINDS[self.kind].limit(self.options)
 
     def signals(self, system) -> list:
         """The ``(instance, variable)`` signals its co-simulation must record."""
-        o = self.options
-        names = []
-        if self.kind == "bounded":
-            names = [o["signal"]]
-        elif self.kind == "golden":
-            names = list(o["signals"] or [".".join(s) for s in system.record])
-        elif self.kind == "transparency" and o["source"] == "cosim":
-            names = [o["velocity"], o["force"]]
+        names = KINDS[self.kind].signals(self.options, system)
         return [tuple(n.split(".", 1)) for n in names if not n.startswith("E:")]
+
+
+def _nothing(*args) -> tuple:
+    return ()
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One kind of check, whole: :func:`read_checks`, :class:`Check` and
+    :mod:`orchestrator.checks` read everything about a kind from its record in :data:`KINDS`.
+
+    Attributes
+    ----------
+    name : str
+        As ``kind = "..."`` names it.
+    keys : tuple of str
+        Its keys besides :data:`COMMON_KEYS`.
+    options : callable
+        ``options(doc, key, body, system) -> dict``: the keys of ``body`` validated, with their
+        defaults filled in (``system`` None: the section as written, the module docstring).
+    limit : callable
+        ``limit(options) -> str``: the limit, as the report prints it.
+    measure : str
+        ``"module:function"`` of its measurement, ``function(check, point) -> dict``
+        (:mod:`orchestrator.checks.measurement`). It is named, not imported: it lives in
+        :mod:`orchestrator.checks` (it co-simulates, identifies, reads references), an
+        application layer this module may not import (``tests/test_layers.py``).
+    reads : callable
+        ``reads(options) -> tuple``: what it reads of its point, of ``"run"`` (the point's
+        co-simulation, which records its signals), ``"loop"`` (the sampled loop) and ``"case"``
+        (the analysis case, which ``check`` validates before any work).
+    signals : callable
+        ``signals(options, system) -> list of str``: the signals (``instance.variable``; energies
+        ``E:...`` are always recorded) the point's co-simulation must record for it.
+    """
+
+    name: str
+    keys: tuple
+    options: Callable
+    limit: Callable
+    measure: str
+    reads: Callable = _nothing
+    signals: Callable = _nothing
 
 
 # ---------------------------------------------------------------- reading the section
@@ -194,9 +201,9 @@ def read_checks(doc: Document, tables: dict, system=None, validated=None) -> lis
         if kind is None:
             raise doc.error("has no kind.", key, f"add kind = one of {', '.join(KINDS)} "
                             "(or name the check after its kind).")
-        if kind not in KINDS:
+        if not isinstance(kind, str) or kind not in KINDS:
             raise doc.error(f"unknown kind {kind!r}.", f"{key}.kind", f"use one of {', '.join(KINDS)}.")
-        doc.check_keys(key, body, COMMON_KEYS + KIND_KEYS[kind])
+        doc.check_keys(key, body, COMMON_KEYS + KINDS[kind].keys)
         assignments = _assignments(doc, key, body.get("set", []))
         axis = _axis(doc, key, body["over"]) if "over" in body else None
         for path in axis.paths if axis else ():
@@ -210,7 +217,7 @@ def read_checks(doc: Document, tables: dict, system=None, validated=None) -> lis
             at = validated(first) if system is not None and (assignments or axis) else system
         except ConfigError as exc:
             raise at_check(doc, key, "set" if not axis else "over", exc) from None
-        checks.append(Check(name, kind, OPTIONS[kind](doc, key, body, at), assignments, axis))
+        checks.append(Check(name, kind, KINDS[kind].options(doc, key, body, at), assignments, axis))
     return checks
 
 
@@ -555,8 +562,47 @@ def _golden(doc, key, body, system) -> dict:
     return out
 
 
-OPTIONS = {"stable": _stable, "passive": _passive, "transparency": _transparency, "cost": _cost,
-           "bounded": _bounded, "golden": _golden}
+def _stable_limit(o) -> str:
+    return f"rho < {o['max_radius']:g}" if o["expect"] == "stable" else f"rho > {o['min_radius']:g}"
+
+
+def _bounded_limit(o) -> str:
+    low, high = o["min"], o["max"]
+    if low is not None and high is not None:
+        return f"{low:g} <= {o['measure']} <= {high:g}"
+    return f"{o['measure']} <= {high:g}" if high is not None else f"{o['measure']} >= {low:g}"
+
+
+def _golden_signals(o, system) -> list:
+    return list(o["signals"] or [".".join(s) for s in system.record])
+
+
+def _transparency_signals(o, system) -> list:
+    return [o["velocity"], o["force"]] if o["source"] == "cosim" else []
+
+
+_EVALUATE = "orchestrator.checks.evaluate"
+
+#: The kinds of check, by name (docs/ci.md, "The kinds"; adding a kind is adding its record).
+KINDS = {kind.name: kind for kind in (
+    Kind("stable", ("expect", "max_radius", "min_radius", "method", "run_for", "max_growth",
+                    "min_growth"),
+         _stable, _stable_limit, f"{_EVALUATE}:measure_stable", reads=lambda o: ("loop",)),
+    Kind("passive", ("energy", "tol"), _passive, lambda o: f"min E >= {-o['tol']:g} J",
+         f"{_EVALUATE}:measure_passive", reads=lambda o: ("run",)),
+    Kind("transparency", ("limit", "source", "at", "band", "n", "t_from", "velocity", "force"),
+         _transparency, lambda o: f"error <= {o['limit']:g}", f"{_EVALUATE}:measure_transparency",
+         reads=lambda o: ("run",) if o["source"] == "cosim" else ("case",),
+         signals=_transparency_signals),
+    Kind("cost", ("limit",), _cost, lambda o: f"J <= {o['limit']:g}", f"{_EVALUATE}:measure_cost",
+         reads=lambda o: ("case",)),
+    Kind("bounded", ("signal", "measure", "min", "max", "t_from"), _bounded, _bounded_limit,
+         f"{_EVALUATE}:measure_bounded", reads=lambda o: ("run",),
+         signals=lambda o, system: [o["signal"]]),
+    Kind("golden", ("file", "signals", "atol", "rtol", "tolerance"), _golden,
+         lambda o: "|x - ref| <= atol + rtol |ref|", "orchestrator.checks.golden:golden",
+         reads=lambda o: ("run",), signals=_golden_signals),
+)}
 
 
 def needed_signals(checks, system) -> list:

@@ -375,6 +375,7 @@ def test_a_misspelt_check_key_is_located(tmp_path):
 @pytest.mark.parametrize("checks, message", [
     ('[checks.stabel]\nmax_radius = 0.9\n', "[checks.stabel] has no kind"),
     ('[checks.x]\nkind = "stabel"\n', "[checks.x.kind] unknown kind 'stabel'"),
+    ('[checks.x]\nkind = ["stable"]\n', "[checks.x.kind] unknown kind ['stable']"),
     ('[checks.stable]\nmin_radius = 2.0\n', "[checks.stable.min_radius] min_radius is for expect"),
     ('[checks.passive]\ntol = "small"\n', "[checks.passive.tol] must be a number"),
     ('[checks.peak]\nkind = "bounded"\nsignal = "environment.fe"\nmax = 1.0\n',
@@ -395,6 +396,46 @@ def test_mistakes_in_checks_are_config_errors_at_their_key(tmp_path, checks, mes
     report = run(tmp_path, path)
     assert report.exit_code == 2 and message in report.configs[0].error
     assert f"{path}:" in report.configs[0].error
+
+
+# ---------------------------------------------------------------- a kind is one record
+
+def measure_step(check, point):
+    """The measurement of the toy kind below: the config's communication step."""
+    from orchestrator.checks.measurement import judged
+
+    step = point.system.step
+    return judged(step, check.options["max_step"] - step, f"h = {step:g} s")
+
+
+def test_a_kind_added_as_one_record_is_validated_measured_and_printed(tmp_path, monkeypatch):
+    """The generic code reads everything of a kind from its record in KINDS: a toy kind (the
+    step is at most max_step) added as one record has its keys checked, its options parsed, its
+    measurement run and its limit printed, with no other change."""
+    from orchestrator import checks_section
+
+    step = checks_section.Kind(
+        "step", ("max_step",),
+        lambda doc, key, body, system: {"max_step": doc.number(f"{key}.max_step", positive=True)},
+        lambda o: f"h <= {o['max_step']:g}", f"{__name__}:measure_step")
+    monkeypatch.setitem(checks_section.KINDS, "step", step)
+    path = config(tmp_path, "msd.toml", '[checks.fine]\nkind = "step"\nmax_step = 1.0\n'
+                                        '[checks.coarse]\nkind = "step"\nmax_step = 1e-6\n')
+    h = tomllib.loads(path.read_text())["simulation"]["step"]  # read from the file itself
+    results = by_name(run(tmp_path, path))
+    assert results["fine"].status == "pass" and results["coarse"].status == "fail"
+    assert results["coarse"].value == pytest.approx(h, rel=1e-15)  # the same float, as parsed
+    assert results["coarse"].limit == "h <= 1e-06" and "h <= 1e-06" in results["coarse"].message
+    wrong = config(tmp_path, "msd.toml", '[checks.fine]\nkind = "step"\nmax_stp = 1.0\n', stem="wrong")
+    report = run(tmp_path, wrong)
+    assert report.exit_code == 2 and "Fix: use one of kind, set, over, max_step" in report.configs[0].error
+
+
+def test_every_kind_names_a_measurement_that_exists():
+    from orchestrator.checks.evaluate import measure_of
+    from orchestrator.checks_section import KINDS
+
+    assert all(callable(measure_of(name)) for name in KINDS)
 
 
 # ---------------------------------------------------------------- the command

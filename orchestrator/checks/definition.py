@@ -43,7 +43,7 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
     for check in checks:
         first = point_document(doc, check.assignments,
                                check.axis.assignments(check.axis.values[0]) if check.axis else {})
-        if check.kind == "cost" or (check.kind == "transparency" and check.options["source"] == "eq7"):
+        if "case" in check.reads:
             _analysis_case(doc, check.key, first)
         if validate_points and check.axis is not None:
             for value in check.axis.values[1:]:
@@ -55,8 +55,9 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
 
 
 def _analysis_case(doc: Document, key: str, at: Document) -> None:
-    """The checks that read the analysis case (``cost``, ``transparency`` from eq. 7) need
-    one: the config's refusal is reported at the check, before any work."""
+    """The checks that read the analysis case (``cost``, ``transparency`` from eq. 7: their
+    :attr:`~orchestrator.checks_section.Kind.reads`) need one: the config's refusal is
+    reported at the check, before any work."""
     from ..case import load_case
 
     try:

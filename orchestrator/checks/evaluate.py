@@ -18,6 +18,8 @@ Dask or in this process.
 
 from __future__ import annotations
 
+import functools
+import importlib
 import math
 import time
 import traceback
@@ -27,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, Document
-from ..checks_section import (Axis, Check, excitation_lines, excitation_source, needed_signals,
-                              point_document)
+from ..checks_section import (KINDS, Axis, Check, excitation_lines, excitation_source,
+                              needed_signals, point_document)
 from .measurement import EvaluationError, judged, measurement
 
 #: A radius this close (relative) to its limit is compared with its rounding error bound.
@@ -108,7 +110,7 @@ def evaluate(point: Point, checks=None) -> dict:
     for check in point.checks if checks is None else checks:
         start = time.perf_counter()
         try:
-            result = MEASURE[check.kind](check, point)
+            result = measure_of(check.kind)(check, point)
         except (ConfigError, EvaluationError) as exc:
             result = measurement("error", text="not evaluated", notes=[str(exc)])
         except Exception as exc:  # a bug or a broken FMU: report it, keep the other checks
@@ -118,6 +120,14 @@ def evaluate(point: Point, checks=None) -> dict:
         result["seconds"] = time.perf_counter() - start
         out[check.name] = result
     return out
+
+
+@functools.cache
+def measure_of(kind: str):
+    """The measurement of a kind, ``function(check, point) -> dict``, as its record names it
+    (:attr:`orchestrator.checks_section.Kind.measure`)."""
+    module, _, name = KINDS[kind].measure.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def study_task(config, point, seed, options) -> dict:
@@ -156,7 +166,7 @@ def _radius_text(rho: float) -> str:
     return f"rho = {rho:.6g}"
 
 
-def _stable(check: Check, point: Point) -> dict:
+def measure_stable(check: Check, point: Point) -> dict:
     from ..analysis.sampled import NotLinear
 
     o, notes = check.options, []
@@ -250,7 +260,7 @@ def _run_failed(result) -> str | None:
     return f"the run failed at t = {end:g} s: {result.summary['error']}"
 
 
-def _passive(check: Check, point: Point) -> dict:
+def measure_passive(check: Check, point: Point) -> dict:
     o = check.options
     result = point.run()
     name = "E:channel" if o["energy"] == "channel" else f"E:{o['energy']}"
@@ -272,7 +282,7 @@ def _passive(check: Check, point: Point) -> dict:
                   passed=value + o["tol"] >= 0 and not failed)
 
 
-def _bounded(check: Check, point: Point) -> dict:
+def measure_bounded(check: Check, point: Point) -> dict:
     o = check.options
     result = point.run()
     times, signal = result.times, result[o["signal"]]
@@ -360,7 +370,7 @@ def _identified(check: Check, point: Point, w: np.ndarray) -> np.ndarray:
     return Z[index]
 
 
-def _transparency(check: Check, point: Point) -> dict:
+def measure_transparency(check: Check, point: Point) -> dict:
     o = check.options
     w = _frequencies(check, point)
     notes = []
@@ -391,7 +401,7 @@ def _transparency(check: Check, point: Point) -> dict:
                   f"max |Z_h - Z_e|/|Z_e| = {value:.3g} at {w[k]:.4g} rad/s", notes)
 
 
-def _cost(check: Check, point: Point) -> dict:
+def measure_cost(check: Check, point: Point) -> dict:
     from ..analysis.cost import GridError, cost
     from ..analysis.dissipativity import family_indices
     from ..analysis.scattering import ScatteringError, scattering_matrix, supply_matrix
@@ -407,14 +417,3 @@ def _cost(check: Check, point: Point) -> dict:
     notes = [f"J (eq. 14) of the config's M (theta = {s.theta_deg:.4f} deg) on its {grid.kind} grid "
              f"{grid.w_min:g}..{grid.w_max:g} rad/s, n = {grid.n}, family of {case.env.size}"]
     return judged(J, check.options["limit"] - J, f"J = {J:.6g}", notes)
-
-
-def _golden(check: Check, point: Point) -> dict:
-    from .golden import golden
-
-    return golden(check, point)
-
-
-MEASURE = {"stable": _stable, "passive": _passive, "transparency": _transparency, "cost": _cost,
-           "bounded": _bounded, "golden": _golden}
-
