@@ -7,7 +7,7 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
 1. **foundation**: :mod:`.paths` (where files live), :mod:`.config` (TOML documents, errors
    that name file, line and key), :mod:`.outputs` (what telecosim wrote, so that it replaces
    nothing else), :mod:`.spec` (component interfaces), :mod:`.fmu` (the one FMU driver),
-   :mod:`.graph` (feedthrough graph, algebraic loops).
+   :mod:`.graph` (feedthrough graph, algebraic loops), :mod:`.timing` (seconds per stage).
 2. **models**: :mod:`.build` (C components into FMUs), :mod:`.analysis` (scattering algebra,
    ``Z_h``, IF-OFP indices, cost ``J``), :mod:`.optimize` (the search for ``B``),
    :mod:`.identify` (impedances from recorded signals).
@@ -29,7 +29,7 @@ __version__ = "0.1.0"
 
 #: The layers of the docstring, top (imported by everything) to bottom.
 LAYERS = (
-    ("paths", "config", "outputs", "spec", "fmu", "graph"),
+    ("paths", "config", "outputs", "spec", "fmu", "graph", "timing"),
     ("build", "analysis", "optimize", "identify"),
     ("system", "checks_section", "plan", "master", "engine", "engines", "results", "simulate",
      "transparency"),

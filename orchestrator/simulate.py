@@ -125,11 +125,19 @@ def config_hash(system: System) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def build_shipped(system) -> None:
-    """Build (only where the sources changed) the FMUs of the system's shipped components."""
+def build_shipped(*systems, also=()) -> None:
+    """Build (only where the sources changed) the FMUs of the systems' shipped components, and
+    of the shipped components named in ``also`` (one a run puts in itself).
+
+    Raises
+    ------
+    orchestrator.build.BuildError
+        When a component does not compile.
+    """
     from .build import build_component
 
-    for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
+    names = {c.builtin for system in systems for c in system.components.values() if c.builtin}
+    for name in sorted(names | set(also)):
         build_component(name)
 
 

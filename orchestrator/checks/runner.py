@@ -366,17 +366,14 @@ class _Runner:
 
     def _build(self, doc: Document, checks, system) -> None:
         """Build (when their sources changed) the FMUs of every point's components."""
-        from ..build import BuildError, build_component
+        from ..build import BuildError
+        from ..simulate import build_shipped
         from .definition import _validated
 
-        names = {c.builtin for c in system.components.values() if c.builtin}
-        for check in checks:
-            if check.assignments:
-                at = _validated(point_document(doc, check.assignments))
-                names |= {c.builtin for c in at.components.values() if c.builtin}
+        points = [_validated(point_document(doc, check.assignments))
+                  for check in checks if check.assignments]
         try:
-            for name in sorted(names):
-                build_component(name)
+            build_shipped(system, *points)
         except BuildError as exc:
             message, _, fix = str(exc).partition(" Fix: ")  # a BuildError says its own fix
             raise ConfigError(f"cannot build the FMUs: {message}", doc.path, None, None,

@@ -17,7 +17,7 @@ and the passivity observer's minimum with and without jitter.
 
 Modules, one concern each: :mod:`.definition` (the ``[compare]`` table, its loops and designs),
 :mod:`.measures` (each measure, from the module that owns it), :mod:`.run` (every design in every
-loop, timed per stage), :mod:`.report` (``compare.json``, ``compare.md``), :mod:`.plots`
+loop, timed per stage, as a run of :mod:`orchestrator.experiment.design_run`), :mod:`.report` (``compare.json``, ``compare.md``), :mod:`.plots`
 (``bode_<loop>.png``). The designs are applied by the recipes of
 :mod:`orchestrator.experiment.designs`. The command is ``telecosim compare``
 (:mod:`orchestrator.cli.compare`); the shipped comparison, ``configs/compare.toml``, and what it

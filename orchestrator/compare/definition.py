@@ -27,7 +27,6 @@ is computed.
 
 from __future__ import annotations
 
-import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +35,7 @@ import numpy as np
 
 from ..case import Case, analysis_case
 from ..config import ConfigError, Document, load_document
-from ..experiment.definition import Design
+from ..experiment.definition import NAME_RE, Design, require_instances
 from ..optimize.structure import BOUNDS
 from ..system import System, system_from_document
 
@@ -57,13 +56,10 @@ DEFAULTS = {"bounds": "signed", "jitter": 3e-3, "seeds": (1, 2, 3, 4), "delays":
             "long_run": 60.0, "near": 1e-3}
 #: The keys of a ``[compare.environments.NAME]`` entry.
 ENVIRONMENT_KEYS = ("config", "set")
-#: The instances a compared loop must have (named as in the shipped loops).
-INSTANCES = ("human", "hsi", "scattering_l", "channel", "scattering_r", "environment")
 #: At most this many delays, and this many steps per direction at the largest (the sampled loop
 #: of the sweep has about twice as many states: 2000 states take ~10 s per eigenvalue problem);
 #: at most this many seeds (each a co-simulation per design).
 MAX_DELAYS, MAX_DELAY_STEPS, MAX_SEEDS = 50, 1000, 100
-NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 @dataclass(frozen=True)
@@ -177,7 +173,7 @@ def _designs(doc: Document) -> tuple:
 
 def _loop(doc: Document, name: str, entry: dict) -> Loop:
     key = f"compare.environments.{name}"
-    if not NAME_RE.match(name):
+    if not NAME_RE.fullmatch(name):
         raise doc.error(f"environment name {name!r} must be letters, digits, _ or - (it names a table "
                         "and a plot).", key, "write e.g. [compare.environments.eye].")
     if not isinstance(entry, dict):
@@ -200,10 +196,7 @@ def _loop(doc: Document, name: str, entry: dict) -> Loop:
                             "give a system config, relative to this file.")
         loop_doc, source = load_document(path, overrides), config
     system = _validated(loop_doc)
-    for instance in INSTANCES:
-        if instance not in system.components:
-            raise loop_doc.error(f"the comparison needs a component instance `{instance}`.",
-                                 f"components.{instance}", f"add a [components.{instance}] table.")
+    require_instances(loop_doc, system, "the comparison")
     if system.components["channel"].builtin != "DelayChannel":
         raise loop_doc.error("the comparison needs a DelayChannel here: it puts the TdpaChannel in "
                              "for the tdpa design itself.", "components.channel.fmu",

@@ -11,12 +11,13 @@ every loop and writes ``compare.md``, ``compare.json`` (:mod:`.report`) and one
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 from ..analysis.dissipativity import ifofp_sweep
 from ..config import ConfigError
+from ..experiment.design_run import DesignRun
 from ..experiment.designs import Applied, apply
+from ..timing import Stopwatch
 from . import measures
 from .definition import DESIGNS, Comparison, Loop, jittered
 
@@ -24,6 +25,8 @@ from .definition import DESIGNS, Comparison, Loop, jittered
 #: 1.3 to 2 times slower with OpenBLAS's 2 threads than with 1 on the 2-core machine at load 0.4,
 #: and up to 6 times slower (an 808-state SVD) at load 2 (docs/performance.md, "Comparison").
 BLAS_THREADS = 1
+#: The stages of a design, whose seconds :attr:`DesignResult.timings` keeps.
+STAGES = ("apply", "frequency", "stability", "sweep", "energy")
 
 
 @dataclass
@@ -102,52 +105,43 @@ class Report:
 def run_design(comparison: Comparison, loop: Loop, name: str, left, engine: str = "auto") -> DesignResult:
     """Apply design ``name`` to ``loop`` and measure it (module docstring); ``left`` are the
     operator side's IF-OFP indices."""
-    settings, timings = comparison.settings, {}
-    began = time.perf_counter()
-    try:
-        applied = apply(loop.doc, loop.system, comparison.recipe(name, loop), loop.case, loop.supply,
-                        loop.prepared)
-    except ConfigError as exc:  # the design, not the loop's file, is what cannot be applied
-        raise comparison.doc.error(f"design {name!r} cannot be applied to loop {loop.name!r}: "
-                                   f"{exc.message}", "compare.designs", exc.fix) from None
-    timings["apply"] = time.perf_counter() - began
-    began = time.perf_counter()
-    frequency = measures.frequency(applied, loop, measures.peak_band(loop))
-    certificate = measures.certificate(applied, loop, left)
-    disturbance = measures.disturbance(applied, loop, certificate and certificate["supply"], loop.case.grid.band())
-    timings["frequency"] = time.perf_counter() - began
-    began = time.perf_counter()
-    stability = measures.stability(applied.doc, settings, engine)
-    timings["stability"] = time.perf_counter() - began
-    began = time.perf_counter()
-    sweep = measures.delay_sweep(applied.doc, settings["delays"])
-    timings["sweep"] = time.perf_counter() - began
-    began = time.perf_counter()
-    energy = {"constant": measures.channel_energy(applied.doc, (), engine),
-              "jitter": measures.over_seeds([measures.channel_energy(applied.doc, jittered(settings, seed), engine)
-                                             for seed in settings["seeds"]], settings["seeds"])}
-    timings["energy"] = time.perf_counter() - began
-    return DesignResult(name, applied, frequency, certificate, disturbance, stability, sweep, energy, timings)
+    settings, watch = comparison.settings, Stopwatch()
+    with watch("apply"):
+        try:
+            applied = apply(loop.doc, loop.system, comparison.recipe(name, loop), loop.case, loop.supply,
+                            loop.prepared)
+        except ConfigError as exc:  # the design, not the loop's file, is what cannot be applied
+            raise comparison.doc.error(f"design {name!r} cannot be applied to loop {loop.name!r}: "
+                                       f"{exc.message}", "compare.designs", exc.fix) from None
+    with watch("frequency"):
+        frequency = measures.frequency(applied, loop, measures.peak_band(loop))
+        certificate = measures.certificate(applied, loop, left)
+        disturbance = measures.disturbance(applied, loop, certificate and certificate["supply"],
+                                           loop.case.grid.band())
+    with watch("stability"):
+        stability = measures.stability(applied.doc, settings, engine)
+    with watch("sweep"):
+        sweep = measures.delay_sweep(applied.doc, settings["delays"])
+    with watch("energy"):
+        energy = {"constant": measures.channel_energy(applied.doc, (), engine),
+                  "jitter": measures.over_seeds([measures.channel_energy(applied.doc, jittered(settings, seed), engine)
+                                                 for seed in settings["seeds"]], settings["seeds"])}
+    return DesignResult(name, applied, frequency, certificate, disturbance, stability, sweep, energy,
+                        watch.seconds)
 
 
-def run_loop(comparison: Comparison, loop: Loop, engine: str = "auto", bar=None) -> LoopResult:
-    """Every design of the comparison in one loop."""
-    began = time.perf_counter()
-    reference = measures.environment_reference(loop, measures.peak_band(loop))
-    left = ifofp_sweep(*loop.case.left)
-    reference.update(delta_l=left.delta, eps_l=left.eps)
-    setup = time.perf_counter() - began
-    results = []
-    for name in comparison.designs:
-        if bar is not None:
-            bar.set_postfix_str(f"{loop.name}: {name}")
-        results.append(run_design(comparison, loop, name, left, engine))
-        if bar is not None:
-            bar.update()
-    timings = {"setup": setup}
-    for stage in ("apply", "frequency", "stability", "sweep", "energy"):
-        timings[stage] = sum(r.timings[stage] for r in results)
-    return LoopResult(loop, reference, results, timings)
+def run_loop(comparison: Comparison, loop: Loop, run: DesignRun, engine: str = "auto") -> LoopResult:
+    """Every design of the comparison in one loop (one run of designs over every loop: ``run``)."""
+    watch = Stopwatch()
+    with watch("setup"):
+        reference = measures.environment_reference(loop, measures.peak_band(loop))
+        left = ifofp_sweep(*loop.case.left)
+        reference.update(delta_l=left.delta, eps_l=left.eps)
+    results = run.each(comparison.designs, lambda name: run_design(comparison, loop, name, left, engine),
+                       label=lambda name: f"{loop.name}: {name}")
+    for stage in STAGES:
+        watch.seconds[stage] = sum(r.timings[stage] for r in results)
+    return LoopResult(loop, reference, results, watch.seconds)
 
 
 def run_comparison(comparison: Comparison, out=None, *, progress: bool | None = None, plots: bool = True,
@@ -172,35 +166,20 @@ def run_comparison(comparison: Comparison, out=None, *, progress: bool | None = 
     -------
     Report
     """
-    import sys
-
     from threadpoolctl import threadpool_limits
-    from tqdm import tqdm
 
-    from ..build import build_component
+    from . import plots as _plots
     from . import report as _report
 
-    start = time.perf_counter()
-    directory = comparison.doc.output_dir(out)  # before the work: a bad one costs nothing
-    names = {c.builtin for loop in comparison.loops for c in loop.system.components.values() if c.builtin}
-    for name in sorted(names | {"TdpaChannel"} if "tdpa" in comparison.designs else names):
-        build_component(name)
     report = Report(comparison, [])
-    bar = tqdm(total=len(comparison.loops) * len(comparison.designs), unit="design",
-               disable=not (sys.stderr.isatty() if progress is None else progress))
+    run = DesignRun(comparison.doc, out, [loop.system for loop in comparison.loops],
+                    len(comparison.loops) * len(comparison.designs), progress=progress,
+                    also=("TdpaChannel",) if "tdpa" in comparison.designs else (),
+                    timings=report.timings)
     with threadpool_limits(BLAS_THREADS):
         for loop in comparison.loops:
-            report.loops.append(run_loop(comparison, loop, engine, bar))
-    bar.close()
-    report.timings["loops"] = time.perf_counter() - start
-    if plots:
-        from . import plots as _plots
-
-        began = time.perf_counter()
-        report.files += _plots.write(directory, report)
-        report.timings["plots"] = time.perf_counter() - began
-    began = time.perf_counter()
-    report.files += _report.write(directory, report)  # (the JSON holds the timings up to here)
-    report.timings["report"] = time.perf_counter() - began
-    report.timings["total"] = time.perf_counter() - start
+            report.loops.append(run_loop(comparison, loop, run, engine))
+    run.watch.lap("loops")
+    # (the JSON holds the timings up to the report's own)
+    run.write(report, ([("plots", _plots.write)] if plots else []) + [("report", _report.write)])
     return report

@@ -12,7 +12,8 @@ Modules, one concern each: :mod:`.definition` (the ``[experiment]`` section, its
 the excitation), :mod:`.designs` (a recipe applied to the loop), :mod:`.stability`
 (eigenvalues of the sampled loop, long runs), :mod:`.identification` (FRF, LS3, six-parameter
 fit, equation error, rendering error of one record), :mod:`.run` (every design, then the
-outputs), :mod:`.report` (``experiment.json``, Tables 2 and 3), :mod:`.plots` (Bode, traces).
+outputs), :mod:`.design_run` (the skeleton of a run of designs, which ``telecosim compare``
+shares: the output folder, the FMUs, the progress bar, the outputs, timed), :mod:`.report` (``experiment.json``, Tables 2 and 3), :mod:`.plots` (Bode, traces).
 The command is ``telecosim experiment`` (:mod:`orchestrator.cli.experiment`); the experiment
 and its results are in docs/reproduction.md ("Section 6: the experiment").
 """

@@ -45,8 +45,10 @@ FORCES = {"f_m": "hsi.f_m", "f_h": "hsi.f_h", "f_sensor": "hsi.f_sensor"}
 DEFAULTS = {"warmup": 2.0, "record": 10.0, "long_run": 60.0, "near": 1e-3, "force": "f_m",
             "n_starts": 8, "seed": 0}
 
-#: The instances an experiment reads (named as in the shipped loops).
+#: The instances an experiment (and a comparison) reads, named as in the shipped loops.
 INSTANCES = ("human", "hsi", "scattering_l", "channel", "scattering_r", "environment")
+#: A design's (and a compared loop's) name: it names files, columns and tables.
+NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
 
 EXCITATIONS = ("multisine_grid", "chirp_log")
 
@@ -129,6 +131,15 @@ class Experiment:
         return FORCES[self.settings["force"]]
 
 
+def require_instances(doc: Document, system: System, what: str) -> None:
+    """``system`` (``doc`` validated) has every instance of :data:`INSTANCES`; ``what`` reads
+    it (``"the experiment"``, ``"the comparison"``)."""
+    for name in INSTANCES:
+        if name not in system.components:
+            raise doc.error(f"{what} needs a component instance `{name}`.", f"components.{name}",
+                            f"add a [components.{name}] table.")
+
+
 def _matrix(doc: Document, key: str) -> list:
     value = doc.get(key)
     ok = (isinstance(value, list) and len(value) == 2
@@ -150,7 +161,7 @@ def _design(doc: Document, index: int, entry) -> Design:
             raise doc.error(f"has no {required}.", key, f"add {required} = \"...\" "
                             f"(recipes: {', '.join(RECIPES)}).")
     name = entry["name"]
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
         raise doc.error(f"name {name!r} must be letters, digits, _ or - (it names files and "
                         "columns).", f"{key}.name", "write e.g. name = \"diagonal_nonneg\".")
     recipe = doc.choice(f"{key}.recipe", tuple(RECIPES), None)
@@ -272,10 +283,7 @@ def load_experiment(config, overrides=(), names=()) -> Experiment:
         raise doc.error("has no [experiment] section.", "experiment",
                         "add [experiment] and [[experiment.design]] entries "
                         "(see configs/eye_experiment.toml).")
-    for name in INSTANCES:
-        if name not in system.components:
-            raise doc.error(f"the experiment needs a component instance `{name}`.",
-                            f"components.{name}", f"add a [components.{name}] table.")
+    require_instances(doc, system, "the experiment")
     settings = _settings(doc)
     for key in ("warmup", "record", "long_run"):
         _whole_steps(doc, f"experiment.{key}", settings[key], system.step)

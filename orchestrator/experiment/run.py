@@ -10,7 +10,6 @@ them) and writes ``experiment.json``, the tables and the plots (:mod:`.report`, 
 
 from __future__ import annotations
 
-import time
 import warnings
 from dataclasses import dataclass, field
 
@@ -19,6 +18,8 @@ import numpy as np
 from ..analysis.sampled import NotLinear, sampled_loop
 from ..case import analysis_case
 from ..simulate import load, simulate
+from ..timing import Stopwatch
+from .design_run import DesignRun
 from .designs import Applied, apply, continuous_model
 from .identification import Identification, identify_record
 from .stability import Stability, assess
@@ -117,44 +118,40 @@ def run_design(experiment, design, case, supply, prepared, engine: str = "auto")
         a valid system.
     """
     settings, h = experiment.settings, experiment.h
-    timings = {}
-    began = time.perf_counter()
-    applied = apply(experiment.doc, experiment.system, design, case, supply, prepared)
-    stop = experiment.system.start + settings["warmup"] + settings["record"]
-    record = ",".join(f'"{name}"' for name in SIGNALS)
-    doc = applied.doc.with_overrides([f"simulation.stop={stop!r}", f"record.signals=[{record}]"])
-    with warnings.catch_warnings():  # e.g. the channel's unconnected disturbance input d
-        warnings.simplefilter("ignore")
-        system = load(doc)
-    timings["design"] = time.perf_counter() - began
-    began = time.perf_counter()
-    try:
-        loop, why = sampled_loop(system), None
-    except NotLinear as exc:
-        loop, why = None, str(exc)
-    stability = assess(doc, loop, why, settings, engine)
-    timings["stability"] = time.perf_counter() - began
-    result = DesignResult(design, applied, stability, timings=timings)
+    watch = Stopwatch()
+    with watch("design"):
+        applied = apply(experiment.doc, experiment.system, design, case, supply, prepared)
+        stop = experiment.system.start + settings["warmup"] + settings["record"]
+        record = ",".join(f'"{name}"' for name in SIGNALS)
+        doc = applied.doc.with_overrides([f"simulation.stop={stop!r}", f"record.signals=[{record}]"])
+        with warnings.catch_warnings():  # e.g. the channel's unconnected disturbance input d
+            warnings.simplefilter("ignore")
+            system = load(doc)
+    with watch("stability"):
+        try:
+            loop, why = sampled_loop(system), None
+        except NotLinear as exc:
+            loop, why = None, str(exc)
+        stability = assess(doc, loop, why, settings, engine)
+    result = DesignResult(design, applied, stability, timings=watch.seconds)
     if stability.stable is False:
         result.skipped = f"not identified: {stability.verdict}"
         return result
-    began = time.perf_counter()
-    run = simulate(system, engine=engine, build=False, raise_errors=False)
-    timings["record"] = time.perf_counter() - began
+    with watch("record"):
+        run = simulate(system, engine=engine, build=False, raise_errors=False)
     if run.error is not None:
         result.skipped = f"not identified: the record failed ({run.summary['error']})"
         return result
     force = run[experiment.force_signal]
     result.record = {"time": run.times, "x_m": run["hsi.x_m"], "xdot_m": run["hsi.xdot_m"],
                      "force": force}
-    began = time.perf_counter()
-    first = int(round(settings["warmup"] / h))
-    part = slice(first, first + int(round(settings["record"] / h)))
-    result.identification = identify_record(run["hsi.x_m"][part], run["hsi.xdot_m"][part],
-                                            force[part], h, experiment.excitation,
-                                            settings["n_starts"], settings["seed"])
-    result.checks = _checks(experiment, applied, case, loop, result.identification)
-    timings["identify"] = time.perf_counter() - began
+    with watch("identify"):
+        first = int(round(settings["warmup"] / h))
+        part = slice(first, first + int(round(settings["record"] / h)))
+        result.identification = identify_record(run["hsi.x_m"][part], run["hsi.xdot_m"][part],
+                                                force[part], h, experiment.excitation,
+                                                settings["n_starts"], settings["seed"])
+        result.checks = _checks(experiment, applied, case, loop, result.identification)
     if stability.stable is None:
         result.warnings.append("identified without a stability verdict")
     deviation = result.checks["vs_sampled"]
@@ -187,35 +184,17 @@ def run_experiment(experiment, out=None, *, progress: bool | None = None, plots:
     -------
     Report
     """
-    import sys
-
-    from tqdm import tqdm
-
-    from ..build import build_component
+    from . import plots as _plots
     from . import report as _report
 
-    start = began = time.perf_counter()
-    directory = experiment.doc.output_dir(out)  # before the runs: a bad one costs no simulation
-    for name in sorted({c.builtin for c in experiment.system.components.values() if c.builtin}):
-        build_component(name)
+    run = DesignRun(experiment.doc, out, [experiment.system], len(experiment.designs),
+                    progress=progress)
     case, supply, prepared = analysis_case(experiment.doc)
-    timings = {"setup": time.perf_counter() - began}
-    results = []
-    bar = tqdm(experiment.designs, unit="design",
-               disable=not (sys.stderr.isatty() if progress is None else progress))
-    for design in bar:
-        bar.set_postfix_str(design.name)
-        results.append(run_design(experiment, design, case, supply, prepared, engine))
-    timings["designs"] = sum(sum(r.timings.values()) for r in results)
-    report = Report(experiment, case, results, timings=timings)
-    began = time.perf_counter()
-    report.files += _report.write(directory, report)
-    timings["report"] = time.perf_counter() - began
-    if plots:
-        from . import plots as _plots
-
-        began = time.perf_counter()
-        report.files += _plots.write(directory, report)
-        timings["plots"] = time.perf_counter() - began
-    timings["total"] = time.perf_counter() - start
+    run.watch.lap("setup")
+    results = run.each(experiment.designs,
+                       lambda design: run_design(experiment, design, case, supply, prepared, engine),
+                       label=lambda design: design.name)
+    run.watch.seconds["designs"] = sum(sum(r.timings.values()) for r in results)
+    report = Report(experiment, case, results, timings=run.watch.seconds)
+    run.write(report, [("report", _report.write)] + ([("plots", _plots.write)] if plots else []))
     return report

@@ -306,13 +306,11 @@ def check(study) -> None:
     if kind in ("optimize", "evaluate_cost"):
         _case(apply_first_point(study), study.base_path)   # the base must be an analysis case
     if kind == "cosim":
-        from ..build import build_component
-        from ..simulate import load
+        from ..simulate import build_shipped, load
 
         system = load(apply_first_point(study))
         _check_cosim(doc, task, system)
-        for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
-            build_component(name)    # once here: workers run with build=False
+        build_shipped(system)    # once here: workers run with build=False
 
 
 def _check_cosim(doc, task, system) -> None:
