@@ -273,6 +273,19 @@ def test_mistakes_in_compare_are_located_config_errors(tmp_path, old, new, key):
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
+def test_a_loop_named_with_a_trailing_newline_is_refused(tmp_path):
+    """A loop's name names a table and a file: letters, digits, _ and - only, the whole name
+    (a quoted TOML key may end in a newline, which `$` of a regular expression lets through)."""
+    text = CONFIG.read_text()
+    assert "[compare.environments.eye]" in text
+    path = tmp_path / "compare.toml"
+    path.write_text(text.replace("[compare.environments.eye]", '[compare.environments."eye\\n"]')
+                    .replace('config = "', f'config = "{CONFIGS_DIR}/'))
+    with pytest.raises(ConfigError, match="must be letters, digits, _ or -") as info:
+        load_comparison(path)
+    assert info.value.key == "compare.environments.eye\n"
+
+
 def test_a_config_without_compare_is_its_own_loop_and_a_tdpa_channel_is_refused(tmp_path):
     """Any system config can be compared: without [compare], its own loop with every design and the
     defaults. A loop whose channel is already a TdpaChannel is refused (the tdpa design puts it in)."""
