@@ -1,8 +1,8 @@
 """``[checks]`` of a system config and ``telecosim check``: validation runs for CI.
 
-Named assertions in a config (``[checks.NAME]``, kinds ``stable``, ``passive``,
-``transparency``, ``cost``, ``bounded``, ``golden``) read what a run and its analysis produce;
-``telecosim check PATH...`` evaluates them, prints a table, writes a JUnit XML report and exits
+Named assertions in a config (``[checks.NAME]``, of the kinds of
+:data:`orchestrator.checks_section.KINDS`, one record each) read what a run and its analysis
+produce; ``telecosim check PATH...`` evaluates them, prints a table, writes a JUnit XML report and exits
 0 only when every check passed. See docs/ci.md.
 
 Public API::
@@ -15,10 +15,9 @@ Public API::
 
 Modules: :mod:`orchestrator.checks_section` (the section, read and validated with the config
 by every command), :mod:`.definition` (what ``check`` validates on top: every point of every
-axis, the analysis case), :mod:`.measurement`
-(what one evaluation gives), :mod:`.evaluate` (each kind, the point and the study task),
-:mod:`.golden` (reference files and what made them), :mod:`.junit` (the report),
-:mod:`.runner` (configs, points, Dask, results).
+axis, the analysis case), :mod:`.measurement` (what one evaluation gives), :mod:`.evaluate`
+(the kinds' measurements, the point and the study task), :mod:`.golden` (reference files and
+what made them), :mod:`.junit` (the report), :mod:`.runner` (configs, points, Dask, results).
 """
 
 from ..checks_section import KINDS, Check
