@@ -477,64 +477,172 @@ class _Builder:
             self.ops.append(kind(instance, tuple(vrs), tuple(slots)))
 
 
-def _consistent(system, instances, index, slot, slot_names, initial, computed) -> list:
+@dataclass
+class _Layout:
+    """Where the ops of every point read and write: each instance's index in ``plan.instances``
+    and each signal's slot in ``values`` (``plan.slot_names``, ``plan.initial``), one slot per
+    output first, then the extra slots made as the plan needs them."""
+
+    index: dict  # instance name -> its index
+    slot: dict  # output signal (instance, variable) -> its slot
+    names: list  # slot names
+    initial: list  # slot start values
+    computed: dict = field(default_factory=dict)  # tear output -> the slot of its fresh value
+
+    @classmethod
+    def of(cls, system, outputs) -> _Layout:
+        """The layout of ``system`` with one slot per output signal of ``outputs``, in order."""
+        return cls(index={name: i for i, name in enumerate(system.components)},
+                   slot={node: k for k, node in enumerate(outputs)},
+                   names=[f"{i}.{v}" for i, v in outputs], initial=[0.0] * len(outputs))
+
+    def add(self, name: str, value: float = 0.0) -> int:
+        """A new slot named ``name`` holding ``value`` at the start; its index."""
+        self.names.append(name)
+        self.initial.append(value)
+        return len(self.names) - 1
+
+    def computed_slot(self, tear) -> int:
+        """The slot a tear output's fresh value is written to, made on first use (shared between
+        the point and a fast group's sub-point: a loop writes it before reading it)."""
+        if tear not in self.computed:
+            self.computed[tear] = self.add(f"{tear[0]}.{tear[1]}:computed")
+        return self.computed[tear]
+
+
+class _Point:
+    """The ops of one communication point (or a fast group's sub-point) of ``system``, with the
+    inputs (instance, input) already set in it (``done``)."""
+
+    def __init__(self, system, layout: _Layout):
+        self.system, self.layout, self.sources = system, layout, system.sources
+        self.builder = _Builder()
+        self.done = set()
+
+    def get(self, builder: _Builder, output, slot: int) -> None:
+        """Read ``output`` into ``slot``."""
+        builder.add(Get, self.layout.index[output[0]], [self.system.port(output).vr], [slot])
+
+    def set_inputs(self, builder: _Builder, inst: str, inputs, done: set) -> None:
+        """Set the connected ones of ``inputs`` of ``inst`` from their sources' slots; they join
+        ``done``."""
+        chosen = [(inp, self.sources[(inst, inp)]) for inp in inputs if (inst, inp) in self.sources]
+        builder.add(Set, self.layout.index[inst], [self.system.port((inst, i)).vr for i, _ in chosen],
+                    [self.layout.slot[src] for _, src in chosen])
+        done.update((inst, i) for i, _ in chosen)
+
+    def inputs_of(self, output, skip) -> list:
+        """The inputs ``output`` depends on directly that are in neither ``self.done`` nor
+        ``skip`` (a predicate on (instance, input))."""
+        inst, out = output
+        return [i for i in self.system.components[inst].interface.depends(out)
+                if (inst, i) not in self.done and not skip((inst, i))]
+
+    def read(self, output) -> None:
+        """An output outside every loop: set the inputs it depends on, then read it."""
+        self.set_inputs(self.builder, output[0], self.inputs_of(output, lambda _: False), self.done)
+        self.get(self.builder, output, self.layout.slot[output])
+
+    def solve(self, loop, edges) -> None:
+        """An algebraic loop (outputs ``loop``, a strongly connected component of ``edges``):
+        its inputs fed from outside are set first (constant during the iterations), then a
+        :class:`SolveLoop` on its tears, whose ops set the inputs inside and read the outputs
+        (a tear into its computed slot)."""
+        members = set(loop)
+        torn = tear(loop, edges)
+        computed = [self.layout.computed_slot(node) for node in torn]
+        for output in loop:
+            outside = self.inputs_of(output, lambda inp: self.sources.get(inp) in members)
+            self.set_inputs(self.builder, output[0], outside, self.done)
+        cut = {n: ([] if n in torn else [m for m in edges[n] if m in members]) for n in loop}
+        inner, inner_done = _Builder(), set()
+        for output, in strongly_connected(loop, cut):
+            self.set_inputs(inner, output[0], self.inputs_of(output, inner_done.__contains__),
+                            inner_done)
+            target = self.layout.computed[output] if output in torn else self.layout.slot[output]
+            self.get(inner, output, target)
+        self.done |= inner_done
+        self.builder.ops.append(SolveLoop(tuple(inner.ops), tuple(self.layout.slot[n] for n in torn),
+                                          tuple(computed), self.system.loop_tolerance,
+                                          self.system.loop_max_iterations,
+                                          tuple(f"{i}.{v}" for i, v in loop)))
+
+    def set_rest(self, inst: str) -> None:
+        """The inputs of ``inst`` no read output depends on: set before the step."""
+        rest = [p.name for p in self.system.components[inst].interface.of("input")
+                if (inst, p.name) not in self.done]
+        self.set_inputs(self.builder, inst, rest, self.done)
+
+
+def _gauss_seidel_point(system, instances, layout: _Layout) -> list:
     """The Gauss-Seidel ops that make the connections of ``system`` consistent at a point.
 
     The outputs are read in the order of the direct-feedthrough graph (:mod:`orchestrator.graph`),
     every algebraic loop torn and solved (:class:`SolveLoop`); then the inputs of ``instances``
-    that no read output depends on are set. ``computed`` (``{tear output: slot}``) gives each
-    tear the slot its fresh value is written to, made on first use (shared between the point and
-    a fast group's sub-point: a loop writes it before reading it).
+    that no read output depends on are set.
     """
     nodes, edges = feedthrough_graph(system)
-    sources = system.sources
-    vr = lambda signal: system.port(signal).vr  # noqa: E731
-
-    def set_inputs(builder, inst, inputs):
-        """Set the given connected inputs of ``inst`` from their sources' slots."""
-        chosen = [(inp, sources[(inst, inp)]) for inp in inputs if (inst, inp) in sources]
-        builder.add(Set, index[inst], [vr((inst, i)) for i, _ in chosen], [slot[src] for _, src in chosen])
-        return [i for i, _ in chosen]
-
-    builder = _Builder()
-    done = set()  # inputs (instance, input) set at this point
+    point = _Point(system, layout)
     for comp in strongly_connected(nodes, edges):
-        if not is_loop(comp, edges):
-            (inst, out), = comp
-            need = [i for i in system.components[inst].interface.depends(out) if (inst, i) not in done]
-            done.update((inst, i) for i in set_inputs(builder, inst, need))
-            builder.add(Get, index[inst], [vr((inst, out))], [slot[(inst, out)]])
-            continue
-        members = set(comp)
-        torn = tear(comp, edges)
-        for node in torn:
-            if node not in computed:
-                computed[node] = len(slot_names)
-                slot_names.append(f"{node[0]}.{node[1]}:computed")
-                initial.append(0.0)
-        # inputs fed from outside the loop are constant during the iterations: set them first
-        for inst, out in comp:
-            need = [i for i in system.components[inst].interface.depends(out)
-                    if (inst, i) not in done and sources.get((inst, i)) not in members]
-            done.update((inst, i) for i in set_inputs(builder, inst, need))
-        sub_edges = {n: ([] if n in torn else [m for m in edges[n] if m in members]) for n in comp}
-        inner, inner_done = _Builder(), set()
-        for (inst, out), in strongly_connected(comp, sub_edges):
-            need = [i for i in system.components[inst].interface.depends(out)
-                    if (inst, i) not in done and (inst, i) not in inner_done]
-            inner_done.update((inst, i) for i in set_inputs(inner, inst, need))
-            target = computed[(inst, out)] if (inst, out) in torn else slot[(inst, out)]
-            inner.add(Get, index[inst], [vr((inst, out))], [target])
-        done |= inner_done
-        signals = tuple(f"{i}.{v}" for i, v in comp)
-        builder.ops.append(SolveLoop(tuple(inner.ops), tuple(slot[n] for n in torn),
-                                     tuple(computed[n] for n in torn), system.loop_tolerance,
-                                     system.loop_max_iterations, signals))
-    for inst in instances:  # inputs no read output depends on: set before the step
-        rest = [p.name for p in system.components[inst].interface.of("input")
-                if (inst, p.name) not in done]
-        set_inputs(builder, inst, rest)
-    return builder.ops
+        if is_loop(comp, edges):
+            point.solve(comp, edges)
+        else:
+            point.read(comp[0])
+    for inst in instances:
+        point.set_rest(inst)
+    return point.builder.ops
+
+
+def _jacobi_point(system, outputs, layout: _Layout) -> list:
+    """The Jacobi ops of a point: every output of ``outputs`` read first, then every connected
+    input set."""
+    point = _Point(system, layout)
+    for output in outputs:
+        point.get(point.builder, output, layout.slot[output])
+    for inst in system.components:
+        inputs = [p.name for p in system.components[inst].interface.of("input")]
+        point.set_inputs(point.builder, inst, inputs, point.done)
+    return point.builder.ops
+
+
+def _fast_groups(system, layout: _Layout) -> list:
+    """A :class:`FastGroup` per fast group of ``system.fast_groups``: its sub-point is the
+    Gauss-Seidel point of the group's own connections alone."""
+    groups = []
+    for n, members in system.fast_groups:
+        inside = [c for c in system.connections if c.source[0] in members and c.target[0] in members]
+        sub = replace(system, connections=inside, record=[])
+        groups.append(FastGroup(n, tuple(_gauss_seidel_point(sub, members, layout)),
+                                tuple(layout.index[m] for m in members)))
+    return groups
+
+
+def _record_slots(system, layout: _Layout) -> list:
+    """The slot of each recorded signal: an output's own, a connected input's source, or, for
+    an unconnected input, a new constant slot holding its start value."""
+    record = []
+    for signal in system.record:
+        if system.port(signal).causality == "output":
+            record.append(layout.slot[signal])
+        elif signal in system.sources:
+            record.append(layout.slot[system.sources[signal]])
+        else:
+            record.append(layout.add(f"{signal[0]}.{signal[1]}",
+                                     float(system.components[signal[0]].value(signal[1]))))
+    return record
+
+
+def _instances(system) -> list:
+    """An :class:`Instance` per component, in the system's order, with the values set while it
+    is initialised."""
+    instances = []
+    for name, comp in system.components.items():
+        ports = comp.interface.ports
+        values = [(p, ports[p].setter_type, ports[p].vr, v) for p, v in comp.values.items()]
+        reals = {p.vr: p.name for p in ports.values() if p.type == "Real"}
+        instances.append(Instance(name, comp.path, values, verify=comp.builtin is not None,
+                                  real_names=reals))
+    return instances
 
 
 def make_plan(system) -> Plan:
@@ -549,66 +657,29 @@ def make_plan(system) -> Plan:
 
     Each fast group of ``system.fast_groups`` (``[simulation.substeps]``) becomes a
     :class:`FastGroup`: its sub-point is the Gauss-Seidel point of the group's own connections
-    alone (:func:`_consistent` of the subsystem), and its instances leave ``plan.do_step``.
+    alone, and its instances leave ``plan.do_step``.
     """
-    names = list(system.components)
-    index = {name: i for i, name in enumerate(names)}
     nodes, edges = feedthrough_graph(system)
-    slot_names = [f"{i}.{v}" for i, v in nodes]
-    slot = {n: k for k, n in enumerate(nodes)}
-    initial = [0.0] * len(nodes)
-    sources = system.sources
-    vr = lambda signal: system.port(signal).vr  # noqa: E731
+    layout = _Layout.of(system, nodes)
     warned = []
-    computed = {}  # tear output -> the slot of its fresh value
     if system.method == "jacobi":
         loops = [comp for comp in strongly_connected(nodes, edges) if is_loop(comp, edges)]
         if loops:
             warned.append(jacobi_warning(system, loops))
-        builder = _Builder()
-        for node in nodes:
-            builder.add(Get, index[node[0]], [vr(node)], [slot[node]])
-        for inst in names:
-            chosen = [(p.name, sources[(inst, p.name)]) for p in system.components[inst].interface.of("input")
-                      if (inst, p.name) in sources]
-            builder.add(Set, index[inst], [vr((inst, i)) for i, _ in chosen], [slot[s] for _, s in chosen])
-        point = builder.ops
+        point = _jacobi_point(system, nodes, layout)
     else:
-        point = _consistent(system, names, index, slot, slot_names, initial, computed)
-    groups = []
-    for n, members in system.fast_groups:
-        inside = [c for c in system.connections if c.source[0] in members and c.target[0] in members]
-        sub = replace(system, connections=inside, record=[])
-        groups.append(FastGroup(n, tuple(_consistent(sub, members, index, slot, slot_names, initial,
-                                                     computed)),
-                                tuple(index[m] for m in members)))
+        point = _gauss_seidel_point(system, list(system.components), layout)
+    groups = _fast_groups(system, layout)
+    record = _record_slots(system, layout)
     fast = {i for g in groups for i in g.do_step}
-    record, record_units = [], []
-    for signal in system.record:
-        port = system.port(signal)
-        if port.causality == "output":
-            record.append(slot[signal])
-        elif signal in sources:
-            record.append(slot[sources[signal]])
-        else:  # an unconnected input: a constant slot with its start value
-            record.append(len(slot_names))
-            slot_names.append(f"{signal[0]}.{signal[1]}")
-            initial.append(float(system.components[signal[0]].value(signal[1])))
-        record_units.append(port.unit or "")
-    instances = []
-    for name in names:
-        comp = system.components[name]
-        values = [(p, comp.interface.ports[p].setter_type, comp.interface.ports[p].vr, v)
-                  for p, v in comp.values.items()]
-        reals = {p.vr: p.name for p in comp.interface.ports.values() if p.type == "Real"}
-        instances.append(Instance(name, comp.path, values, verify=comp.builtin is not None,
-                                  real_names=reals))
     for message in warned:
         warnings.warn(message, ConfigWarning, stacklevel=2)
-    return Plan(instances=instances, slot_names=slot_names, initial=np.array(initial, dtype=np.float64),
-                point=point, do_step=tuple(i for i in range(len(names)) if i not in fast),
+    return Plan(instances=_instances(system), slot_names=layout.names,
+                initial=np.array(layout.initial, dtype=np.float64), point=point,
+                do_step=tuple(i for i in range(len(system.components)) if i not in fast),
                 record=np.array(record, dtype=np.int64),
-                record_names=[f"{i}.{v}" for i, v in system.record], record_units=record_units,
+                record_names=[f"{i}.{v}" for i, v in system.record],
+                record_units=[system.port(signal).unit or "" for signal in system.record],
                 start=float(system.start), step=float(system.step), n_steps=int(system.n_steps),
                 divergence_bound=float(system.divergence_bound), warnings=warned, groups=groups)
 
