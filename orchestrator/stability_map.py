@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .analysis.certificate import CertificateError, certify, sides
-from .analysis.sampled import NotLinear, _scattering_matrix, sampled_loop
+from .analysis.blocks import _scattering_matrix
+from .analysis.sampled import NotLinear, sampled_loop
 from .case import analysis_case
 from .config import ConfigError, Document
 from .optimize.sampled import NoSampledDesign, sampled_optimum

@@ -9,7 +9,8 @@ import pytest
 
 from orchestrator.analysis.environment import make_environment
 from orchestrator.analysis.impedance import displayed_impedance
-from orchestrator.analysis.sampled import BLOCKS, NotLinear, sampled_loop
+from orchestrator.analysis.blocks import BLOCKS
+from orchestrator.analysis.sampled import NotLinear, sampled_loop
 from orchestrator.build import fmu_path
 from orchestrator.simulate import simulate
 from orchestrator.spec import load_spec
@@ -326,7 +327,7 @@ def test_device_blocks_reproduce_the_fmu(fmu, fmu_name, values):
     """The block's maps (periodic in k when T_s is several steps) run on random inputs give the
     FMU's outputs point by point. Both compute the same linear maps (scipy's expm against the
     FMU's phi functions): 1e-9 of each output's range."""
-    from orchestrator.analysis.sampled import block
+    from orchestrator.analysis.blocks import block
     from orchestrator.fmu import Fmu
 
     h, n = 0.001, 600

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from orchestrator.analysis import certificate, sampled
+from orchestrator.analysis import blocks, certificate, sampled
 from orchestrator.case import analysis_case
 from orchestrator.cli import main
 from orchestrator.config import load_document
@@ -58,7 +58,7 @@ def test_each_sampled_optimum_is_certified_and_its_loop_decays_at_every_tried_de
     best = sampled_optimum(cls, cut, prep, supply)
     assert best.certificate.certified and best.certificate.margin >= MARGIN * (1 - 1e-9)
     # the certificate as the design is applied (B, theta or b as the blocks compute M)
-    M = sampled._scattering_matrix(_applied(best.values).components["scattering_l"])
+    M = blocks._scattering_matrix(_applied(best.values).components["scattering_l"])
     assert certificate.certify(M, cut).certified
     # independent: the sampled loop's eigenvalues (drift modes set apart), 1 to 200 steps round trip;
     # rho < 1 - 1e-9 is far outside the eigenvalues' rounding (spectral_radius_error ~1e-12 here)

@@ -3,8 +3,9 @@
 Modules: :mod:`.scattering` (``M = R B``, eq. 4, ``P_B``), :mod:`.impedance` (``Z_h``, eqs. 7/8),
 :mod:`.environment` (``Z_e`` of the environment components), :mod:`.operator` (human + HSI),
 :mod:`.dissipativity` (IF-OFP indices by LMI and sweep, stability test), :mod:`.cost` (``J`` on a
-grid), :mod:`.disturbance` (``f_m / d``), :mod:`.sampled` (the linear discrete-time model of
-the co-simulated loop and its eigenvalues), :mod:`.plot` (Bode plot).
+grid), :mod:`.disturbance` (``f_m / d``), :mod:`.blocks` (the linear discrete-time model of each
+shipped component), :mod:`.sampled` (the co-simulated loop closed from them, and its
+eigenvalues), :mod:`.plot` (Bode plot).
 """
 
 from .cost import Grid, cost, poles_in_band, prepare

@@ -331,7 +331,7 @@ def sides(system) -> Sides:
         When an instance of a side has no linear model (:mod:`orchestrator.analysis.sampled`).
     """
     from ..graph import scattering_pairs
-    from .sampled import delay_steps
+    from .blocks import delay_steps
 
     pairs = scattering_pairs(system.components, system.connections)
     if len(pairs) != 1:

@@ -256,7 +256,7 @@ def constant_delay(T: float, h: float):
     :func:`tdpa_reference`: ``deliver(k, waves, energies)`` of the packets sent at points
     ``0 .. k`` (the last: the one being sent at point ``k``) is their linear interpolation at
     ``t_k - T``, 0 before the first packet has arrived."""
-    from ..analysis.sampled import delay_steps
+    from ..analysis.blocks import delay_steps
 
     n, f = delay_steps(T, h)
 
