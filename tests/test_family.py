@@ -19,9 +19,10 @@ from orchestrator.analysis.impedance import displayed_impedance
 from orchestrator.analysis.scattering import rotation, scattering_matrix, supply_matrix, wave_variables
 from orchestrator.cli import main
 from orchestrator.config import ConfigError, load_document
-from orchestrator.optimize import CLASSES, certified_optimum, family, family_optimum, wave_optimum
-from orchestrator.optimize.family import (BatchCost, _arc, _arc_closed, _golden, certifying_supply, family_curve,
-                                          family_design, family_matrices)
+from orchestrator.optimize import CLASSES, batch_cost, certified_optimum, family, family_optimum, wave_optimum
+from orchestrator.optimize.batch_cost import BatchCost
+from orchestrator.optimize.family import (_arc, _arc_closed, _golden, certifying_supply, family_curve, family_design,
+                                          family_matrices)
 from orchestrator.optimize.reference import EDGE
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
@@ -448,4 +449,4 @@ def test_batch_cost_allocates_nothing_of_the_grid_size():
         finally:
             tracemalloc.stop()
         assert np.array_equal(value, first if np.ndim(value) else one)
-    assert max(peaks) <= 2 * np.getbufsize() * 8 + 4096 < 2 * family.BLOCK_POINTS * 8, peaks
+    assert max(peaks) <= 2 * np.getbufsize() * 8 + 4096 < 2 * batch_cost.BLOCK_POINTS * 8, peaks

@@ -31,6 +31,7 @@ the reachable set, i.e. is approached by ever more singular ``B``), ``method``;
     with the ``J``-optimal impedance ``b`` (the family at ``c = 0`` when ``eps_e = 0``).
 
 Modules: :mod:`.classes` (the class optima), :mod:`.family` (the family and wave variables),
+:mod:`.batch_cost` (``J`` of many ``M`` at once, the family search's kernel),
 :mod:`.structure` (reachable set of ``phi`` per class, ``B`` from ``phi``), :mod:`.reference`
 (the certified 1-D search), :mod:`.swarm` (particle swarm). Lower-level pieces live in
 :mod:`orchestrator.analysis` (``cost``, ``displayed_impedance``, ``scattering_matrix``,
