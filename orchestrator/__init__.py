@@ -18,7 +18,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
 4. **applications**: :mod:`.case` (a config as an analysis case), :mod:`.validate`,
    :mod:`.ssp`, :mod:`.system_fmu` (a system as one FMU), :mod:`.study`, :mod:`.checks` (a
    config's ``[checks]``, ``telecosim check``), :mod:`.experiment` (the Section 6 experiment),
-   :mod:`.compare` (designs and baselines side by side, ``telecosim compare``), :mod:`.showcase`
+   :mod:`.compare` (designs and baselines side by side, ``telecosim compare``), :mod:`.design`
+   (a config's design of ``M`` analysed and optimised, ``telecosim analyze``/``optimize``), :mod:`.showcase`
    (the demo's designs with their certificates and stability), :mod:`.verdict` (what the hand
    feels against the environment, for any config: ``telecosim demo [CONFIG]``), :mod:`.stability_map` (each
    design's spectral radius over delay, rate and device mass, ``telecosim stability``).
@@ -33,7 +34,7 @@ LAYERS = (
     ("build", "analysis", "optimize", "identify"),
     ("system", "checks_section", "plan", "master", "engine", "engines", "results", "simulate",
      "transparency"),
-    ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "showcase",
-     "verdict", "stability_map"),
+    ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "design",
+     "showcase", "verdict", "stability_map"),
     ("cli", "__main__"),
 )
