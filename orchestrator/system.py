@@ -13,7 +13,7 @@ import functools
 import math
 import re
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from .checks_section import read_checks
@@ -457,7 +457,22 @@ def _connections(doc: Document, components: dict) -> list:
     return connections
 
 
-def _simulation(doc: Document) -> tuple:
+@dataclass(frozen=True)
+class Simulation:
+    """``[simulation]``, validated: the run's span and step, the master's method and its
+    loop solver's settings (the :class:`System` fields of the same names)."""
+
+    start: float
+    stop: float
+    step: float
+    n_steps: int
+    method: str
+    loop_tolerance: float
+    loop_max_iterations: int
+    divergence_bound: float
+
+
+def _simulation(doc: Document) -> Simulation:
     doc.table("simulation", SIMULATION_KEYS)
     start = doc.number("simulation.start", 0.0)
     stop = doc.number("simulation.stop")
@@ -486,7 +501,7 @@ def _simulation(doc: Document) -> tuple:
                                 maximum=MAX_LOOP_ITERATIONS,
                                 why=" (Newton converges in a few iterations or not at all)")
     bound = doc.number("simulation.divergence_bound", DIVERGENCE_BOUND, positive=True)
-    return start, stop, step, n_steps, method, tolerance, max_iterations, bound
+    return Simulation(start, stop, step, n_steps, method, tolerance, max_iterations, bound)
 
 
 def _fast_groups(doc: Document, components: dict, connections: list, n_steps: int,
@@ -866,7 +881,7 @@ def _known_keys(doc: Document) -> None:
 def system_from_document(doc: Document) -> System:
     """Validate a loaded :class:`~orchestrator.config.Document` into a :class:`System`."""
     _known_keys(doc)
-    start, stop, step, n_steps, method, tolerance, max_iterations, bound = _simulation(doc)
+    simulation = _simulation(doc)
     components = _components(doc)
     connections = _connections(doc, components)
     _check_scattering_pairs(doc, components, connections)
@@ -875,10 +890,11 @@ def system_from_document(doc: Document) -> System:
     out = doc.get("output.dir")
     if out is not None and not isinstance(out, str):
         raise doc.error("must be a path string.", "output.dir", 'write dir = "out/section5".')
-    system = System(doc, components, connections, start, stop, step, n_steps, method, tolerance,
-                    max_iterations, record, Path(out) if out else None, divergence_bound=bound,
+    system = System(doc=doc, components=components, connections=connections, record=record,
+                    output_dir=Path(out) if out else None, **asdict(simulation),
                     export=_export(doc, components, connections, record),
-                    fast_groups=_fast_groups(doc, components, connections, n_steps, method))
+                    fast_groups=_fast_groups(doc, components, connections, simulation.n_steps,
+                                             simulation.method))
     _check_record_size(doc, system)
     # the tables this run does not use are checked too, with the errors of the commands that
     # use them (`analyze`, `check`): a config is valid for every command or for none

@@ -73,9 +73,9 @@ class LongRun:
                                                                "peak_xdot_m": self.peaks.tolist()}}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Stability:
-    """What is known about a design's stability.
+    """What is known about a design's stability (built by keyword: nine fields, several None).
 
     Attributes
     ----------
@@ -197,7 +197,8 @@ def assess(doc, loop, why: str | None, settings: dict, engine: str = "auto") -> 
         word = {None: "no verdict from a long run", True: "stable by a long run alone (not proven)",
                 False: "unstable by a long run (it grows)"}[stable]
         verdict = f"{word}; the sampled loop cannot model it ({why}): {_seen(run)}"
-        return Stability(stable, "long run (not modelled)", None, None, [], None, why, run, verdict)
+        return Stability(stable=stable, basis="long run (not modelled)", spectral_radius=None, growth=None,
+                         drift_modes=[], transient=None, not_linear=why, long_run=run, verdict=verdict)
     rho = loop.spectral_radius()
     rate = math.log(rho) / loop.h
     near = abs(rho - 1.0) <= settings["near"]
@@ -210,5 +211,6 @@ def assess(doc, loop, why: str | None, settings: dict, engine: str = "auto") -> 
     if run is not None:
         verdict += f"; {_seen(run)}"
     transient = rho ** (settings["warmup"] / loop.h) if stable else None
-    return Stability(stable, "eigenvalues and long run" if run else "eigenvalues", rho, rate,
-                     loop.drift_modes(), transient, None, run, verdict)
+    return Stability(stable=stable, basis="eigenvalues and long run" if run else "eigenvalues",
+                     spectral_radius=rho, growth=rate, drift_modes=loop.drift_modes(), transient=transient,
+                     not_linear=None, long_run=run, verdict=verdict)

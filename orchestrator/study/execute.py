@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +69,45 @@ class StudyRun:
     plots: list = field(default_factory=list)
     wall_s: float = 0.0
     workers: int = 0
+
+
+@dataclass(frozen=True)
+class Execution:
+    """Where and how a study's points are computed: the cluster and batching options of
+    :func:`run_study`. None leaves a value to the study's ``[execution]`` (:meth:`merged`).
+
+    Attributes
+    ----------
+    scheduler : str or None
+        Address of a running Dask scheduler; None: a local cluster.
+    tls : orchestrator.study.cluster.Tls or None
+        The client's credentials for a ``tls://`` scheduler.
+    dashboard : str
+        ``HOST:PORT`` of the local cluster's dashboard.
+    workers, threads_per_worker : int or None
+        The local cluster's size.
+    processes : bool
+        Local workers as processes or threads of this process.
+    batch_size : int or None
+        Points per Dask task (None: automatic, :class:`Batcher`).
+    """
+
+    scheduler: str | None = None
+    tls: cluster.Tls | None = None
+    dashboard: str = cluster.LOCAL_DASHBOARD
+    workers: int | None = None
+    threads_per_worker: int | None = None
+    processes: bool = True
+    batch_size: int | None = None
+
+    def merged(self, table: dict) -> "Execution":
+        """These options over the study's ``[execution]`` ``table``, with the defaults of a
+        local cluster: one worker per core, one thread each (a batch size stays None:
+        automatic)."""
+        fixed = self.batch_size or table.get("batch_size")
+        return replace(self, workers=self.workers or table.get("workers") or cluster.cores(),
+                       threads_per_worker=self.threads_per_worker or table.get("threads_per_worker") or 1,
+                       batch_size=int(fixed) if fixed else None)
 
 
 def output_dir(study: Study, out=None) -> Path:
@@ -129,6 +168,8 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None,
         Passed on after the cluster is shut down; finished points stay stored.
     """
     log = log or (lambda message: None)
+    execution = Execution(scheduler, tls, dashboard, workers, threads_per_worker, processes,
+                          batch_size).merged(study.execution)
     kinds.check(study)
     if plots:
         from .plots import check
@@ -156,11 +197,7 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None,
             log(f"resuming: {len(done)} of {len(points)} points already stored")
         if todo:
             start = time.perf_counter()
-            result.workers = _compute(study, store, points, todo, scheduler=scheduler,
-                                      tls=tls, dashboard=dashboard, workers=workers,
-                                      threads_per_worker=threads_per_worker,
-                                      processes=processes, batch_size=batch_size,
-                                      progress=progress, log=log)
+            result.workers = _compute(study, store, points, todo, execution, progress, log)
             result.wall_s = time.perf_counter() - start
             result.computed = len(todo)
         result.counts = store.counts()
@@ -266,17 +303,18 @@ class Batcher:
         return ids
 
 
-def _compute(study, store, points, todo, *, scheduler, tls, dashboard, workers,
-             threads_per_worker, processes, batch_size, progress, log) -> int:
+def _compute(study, store, points, todo, execution: Execution, progress: bool, log) -> int:
+    """Compute the points ``todo`` (ids into ``points``) on the cluster of ``execution`` (merged
+    with the study's ``[execution]``), writing each batch's rows to ``store``; returns the
+    worker threads used."""
     from distributed import as_completed
     from tqdm import tqdm
 
-    client, local = _connect(study, scheduler, tls, dashboard, workers, threads_per_worker,
-                             processes, log)
+    client, local = _connect(execution, study.path, log)
     try:
         threads = sum(client.nthreads().values())
-        fixed = batch_size or study.execution.get("batch_size")
-        batcher = Batcher(todo, int(fixed) if fixed else None)
+        fixed = execution.batch_size
+        batcher = Batcher(todo, fixed)
         reserved = tuple(p.name for p in study.parameters)
         pending = {}
 
@@ -330,14 +368,13 @@ def _compute(study, store, points, todo, *, scheduler, tls, dashboard, workers,
             local.close()
 
 
-def _connect(study, scheduler, tls, dashboard, workers, threads_per_worker, processes, log):
-    """``(client, local cluster or None)``: the scheduler at ``scheduler``, else a new local
-    cluster sized by the arguments, else ``[execution]``, else one worker per core."""
-    if scheduler:
-        return cluster.connect(scheduler, tls, study.path, log), None
-    n = workers or study.execution.get("workers") or cluster.cores()
-    threads = threads_per_worker or study.execution.get("threads_per_worker") or 1
-    return cluster.local_cluster(n, threads, processes, log, dashboard)
+def _connect(execution: Execution, where, log):
+    """``(client, local cluster or None)``: the scheduler of ``execution`` (errors name
+    ``where``), else a new local cluster of its size (:meth:`Execution.merged`)."""
+    if execution.scheduler:
+        return cluster.connect(execution.scheduler, execution.tls, where, log), None
+    return cluster.local_cluster(execution.workers, execution.threads_per_worker,
+                                 execution.processes, log, execution.dashboard)
 
 
 def _infrastructure_error(point_id, point, seed, future) -> dict:
