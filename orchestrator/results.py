@@ -157,12 +157,15 @@ def unwritable(directory: Path) -> str | None:
     return None
 
 
-def write(directory: Path, times: np.ndarray, names: list, units: list, data: np.ndarray,
-          series: dict, summary: dict, plots: bool = True) -> list:
-    """Write CSV, Parquet, summary.json and (optionally) the plots; return the paths."""
+def write(directory: Path, result, plots: bool = True) -> list:
+    """Write CSV, Parquet, summary.json and (optionally) the plots of ``result`` (a
+    :class:`orchestrator.simulate.Result`: its ``times``, ``names``, ``units``, ``data``,
+    ``energy`` and ``summary``); return the paths."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    times, names, units, data = result.times, result.names, result.units, result.data
+    series, summary = result.energy, result.summary
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     columns = ["time"] + list(names) + list(series)
@@ -181,7 +184,7 @@ def write(directory: Path, times: np.ndarray, names: list, units: list, data: np
     summary_path.write_text(json.dumps(summary, indent=2) + "\n")
     paths = [csv, parquet, summary_path]
     if plots and len(times) > 1:
-        paths += plot(directory, times, names, units, data, series)
+        paths += plot(directory, result)
     return paths
 
 
@@ -196,17 +199,19 @@ def read(directory: Path):
     return frame
 
 
-def plot(directory: Path, times, names, units, data, series) -> list:
-    """``traces.png`` (one panel per unit; none when nothing is recorded) and ``energy.png``
-    (none without power ports); returns the files written."""
+def plot(directory: Path, result) -> list:
+    """``traces.png`` of ``result`` (as for :func:`write`; one panel per unit, none when nothing
+    is recorded) and ``energy.png`` (none without power ports); returns the files written."""
     import matplotlib
 
     matplotlib.use("Agg")
 
+    times, names, units = result.times, result.names, result.units
+
     # a diverged run ends in inf/nan (and values near overflow): plot what is finite and sane
     sane = lambda a: np.where(np.isfinite(a) & (np.abs(a) < 1e150), a, np.nan)  # noqa: E731
-    data = sane(np.asarray(data, dtype=float))
-    series = {k: sane(np.asarray(v, dtype=float)) for k, v in series.items()}
+    data = sane(np.asarray(result.data, dtype=float))
+    series = {k: sane(np.asarray(v, dtype=float)) for k, v in result.energy.items()}
 
     groups = {}
     for k, (name, unit) in enumerate(zip(names, units)):

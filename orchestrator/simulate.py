@@ -79,8 +79,7 @@ class Result:
 
     def write(self, directory, plots: bool = True) -> list:
         """Write results.csv, results.parquet, summary.json and the plots into ``directory``."""
-        self.files = _results.write(Path(directory), self.times, self.names, self.units, self.data,
-                                    self.energy, self.summary, plots)
+        self.files = _results.write(Path(directory), self, plots)
         return self.files
 
 

@@ -23,10 +23,12 @@ The cost is the eigenvalue problems (``N`` + about 10 states each): the default 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -326,6 +328,17 @@ def plot(path, design: DesignMap, title: str = ""):
     np.atleast_1d(axes)[0].set_title(title or design.label, fontsize=9)
     return _save(fig, path)
 
+
+def write(directory: Path, result: StabilityMap, name: str, plots: bool = True) -> list:
+    """``stability.json`` of ``result`` and (with ``plots``) ``stability_<design>.png`` of each
+    design (titled ``<name>: <label>``, ``name`` the config's file name) into ``directory``;
+    returns the files written."""
+    files = [Path(directory) / "stability.json"]
+    files[0].write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+    if plots:
+        files += [plot(Path(directory) / f"stability_{d.name}.png", d, f"{name}: {d.label}")
+                  for d in result.designs]
+    return files
 
 
 def _where(failure: dict) -> str:

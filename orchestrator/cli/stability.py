@@ -50,8 +50,6 @@ def stability(config, out, overrides, delays, rates, masses, no_plots):
     rate and mass. Writes stability.json and stability_<design>.png (growth rate ln(rho)/h,
     the boundary rho = 1 drawn); prints a table.
     """
-    import json
-
     from .. import stability_map as sm
     from ..config import load_document
 
@@ -61,11 +59,7 @@ def stability(config, out, overrides, delays, rates, masses, no_plots):
     doc = load_document(config, overrides)
     directory = doc.output_dir(out)
     result = sm.stability_map(doc, *axes)
-    files = [directory / "stability.json"]
-    files[0].write_text(json.dumps(result.to_dict(), indent=2) + "\n")
-    if not no_plots:
-        files += [sm.plot(directory / f"stability_{d.name}.png", d, f"{doc.path.name}: {d.label}")
-                  for d in result.designs]
+    files = sm.write(directory, result, doc.path.name, plots=not no_plots)
     for note in result.notes:
         click.echo(f"note: {note}")
     click.echo(f"{doc.path.name} at {1 / result.h:g} Hz, m_d = {result.m_d:g} kg, hsi.scheme = {result.scheme}")
