@@ -6,15 +6,15 @@ import os
 from pathlib import Path
 
 from ..config import ConfigError, apply_overrides
-from ..optimize import MODE_PARAMETERS, design_values
+from ..optimize import MODE_PARAMETERS
 
 
-def apply_design(config: Path, overrides, B, theta: float, target: Path, values: dict | None = None) -> Path:
-    """Copy ``config`` (with its ``--set`` overrides) to ``target`` with ``B`` and ``theta`` (rad) in both
-    scattering blocks (``mode = "generalized"``), keeping the file's comments and layout; ``.fmu``
-    paths relative to ``config`` are rewritten relative to ``target``'s folder. ``values``, when
-    given, are the block parameters to set instead (e.g. ``{"mode": "wave", "b": b}``). The
-    parameters the written mode ignores (``MODE_PARAMETERS``: ``b`` in generalized mode,
+def apply_design(config: Path, overrides, values: dict, target: Path) -> Path:
+    """Copy ``config`` (with its ``--set`` overrides) to ``target`` with the block parameters
+    ``values`` (:func:`orchestrator.optimize.design_values` of ``B`` and ``theta``, or e.g.
+    ``{"mode": "wave", "b": b}``) in both scattering blocks, keeping the file's comments and
+    layout; ``.fmu`` paths relative to ``config`` are rewritten relative to ``target``'s folder.
+    The parameters the written mode ignores (``MODE_PARAMETERS``: ``b`` in generalized mode,
     ``b11`` .. ``theta`` in wave mode) are removed from both blocks."""
     import tomlkit
 
@@ -25,7 +25,6 @@ def apply_design(config: Path, overrides, B, theta: float, target: Path, values:
         if isinstance(fmu, str) and fmu.endswith(".fmu") and not Path(fmu).is_absolute() \
                 and (config.parent / fmu).is_file():
             table["fmu"] = os.path.relpath((config.parent / fmu).resolve(), target.parent.resolve())
-    values = design_values(B, theta) if values is None else values
     ignored = [key for mode, keys in MODE_PARAMETERS.items() if mode != values["mode"] for key in keys]
     for name in ("scattering_l", "scattering_r"):
         table = doc.get("components", {}).get(name)
@@ -43,7 +42,3 @@ def apply_design(config: Path, overrides, B, theta: float, target: Path, values:
     target.write_text(tomlkit.dumps(doc), encoding="utf-8")
     return target
 
-
-def applied_path(out_dir: Path, config) -> Path:
-    """Where ``--apply`` writes the copy: ``OUT/<config stem>_optimized.toml``."""
-    return out_dir / f"{Path(config).stem}_optimized.toml"

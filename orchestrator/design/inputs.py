@@ -13,6 +13,7 @@ from ..analysis.dissipativity import Indices, family_indices, ifofp_sweep
 from ..case import Case, load_case
 from ..config import Document, load_document
 from ..system import System, load_system
+from .apply import apply_design
 
 #: ``J`` may move by this much (relative) on the grid of twice the points before the grid is
 #: said not to resolve the integrand.
@@ -200,6 +201,12 @@ class Problem:
     def output_dir(self) -> Path:
         """The output directory, created (:meth:`orchestrator.config.Document.output_dir`)."""
         return self.doc.output_dir(self.out)
+
+    def apply(self, values: dict) -> Path:
+        """Write ``OUT/<config stem>_optimized.toml``: the config with the block parameters
+        ``values`` in both scattering blocks (:func:`~.apply.apply_design`)."""
+        target = self.output_dir() / f"{Path(self.config).stem}_optimized.toml"
+        return apply_design(Path(self.config), self.overrides, values, target)
 
 
 def load_problem(config, overrides=(), out=None, options: Options = Options()) -> Problem:

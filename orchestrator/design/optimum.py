@@ -15,11 +15,10 @@ import numpy as np
 
 from ..analysis.cost import poles_in_band
 from ..analysis.dissipativity import Indices, stability_test
-from ..optimize import certified_optimum, swarm_optimum
+from ..optimize import certified_optimum, design_values, swarm_optimum
 from ..optimize.family import family_curve, family_optimum, wave_optimum
 from ..optimize.sampled import MARGIN
 from ..optimize.structure import DESIGNS
-from .apply import applied_path, apply_design
 from .inputs import GridCheck, Options, Problem, grid_check, load_problem
 from .records import write_optimum
 from .sampled import optimize_sampled
@@ -151,8 +150,7 @@ def _class_design(problem: Problem, apply: bool) -> ClassDesign:
     lo, hi = case.grid.band()
     bode(out_dir / "optimum_bode.png", best.M, case.env, case.T, lo, hi,
          title=f"{Path(problem.config).name}: optimal {best.cls}/{best.bounds} B, J = {best.J:.4g}")
-    applied = (apply_design(Path(problem.config), problem.overrides, best.B, best.theta,
-                            applied_path(out_dir, problem.config)) if apply else None)
+    applied = problem.apply(design_values(best.B, best.theta)) if apply else None
     return ClassDesign(best, found, gap, poles, check, path, applied)
 
 
@@ -202,8 +200,8 @@ def _family_design(problem: Problem, apply: bool) -> FamilyDesign:
     applied = None
     if apply:
         b = best.b if not family else (best.beta if best.c == 0 else None)
-        values = {"mode": "wave", "b": float(b)} if b else None  # the natural form of wave variables
-        applied = apply_design(Path(problem.config), problem.overrides, best.B, best.theta,
-                               applied_path(out_dir, problem.config), values=values)
+        # wave variables in their natural form (mode = "wave", b)
+        values = {"mode": "wave", "b": float(b)} if b else design_values(best.B, best.theta)
+        applied = problem.apply(values)
     return FamilyDesign(best, label, certified, poles, check, path, applied)
 

@@ -10,7 +10,6 @@ from ..analysis.certificate import CertificateError, NotLinear, Sides, sides
 from ..config import ConfigError
 from ..optimize.sampled import NoSampledDesign, SampledOptimum, sampled_optimum
 from ..system import load_system
-from .apply import applied_path, apply_design
 from .inputs import Problem
 from .records import write_optimum
 
@@ -69,8 +68,7 @@ def optimize_sampled(problem: Problem, margin: float, apply: bool = False) -> Sa
     result = {"config": str(problem.config), **best.to_dict(), "margin_required": margin, "h": cut.h,
               "delay_steps": cut.delay_steps, "supply": list(problem.supply)}
     path = write_optimum(out_dir, f"{cls}_sampled", result)
-    applied = (apply_design(Path(problem.config), problem.overrides, best.B, best.theta,
-                            applied_path(out_dir, problem.config), values=best.values) if apply else None)
+    applied = problem.apply(best.values) if apply else None
     return SampledDesign(best, cut, path, applied)
 
 
