@@ -123,6 +123,9 @@ def run_study(study: Study, out=None, *, scheduler: str | None = None,
               progress: bool = True, plots: bool = True, log=None) -> StudyRun:
     """Compute every point of ``study`` not yet stored, then draw its plots.
 
+    The cluster and batching options (``scheduler`` .. ``batch_size``) are one
+    :class:`Execution`, merged with the study's ``[execution]`` (:meth:`Execution.merged`).
+
     Parameters
     ----------
     study : Study
