@@ -7,14 +7,15 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
 1. **foundation**: :mod:`.paths` (where files live), :mod:`.config` (TOML documents, errors
    that name file, line and key), :mod:`.outputs` (what telecosim wrote, so that it replaces
    nothing else), :mod:`.spec` (component interfaces), :mod:`.fmu` (the one FMU driver),
-   :mod:`.graph` (feedthrough graph, algebraic loops).
+   :mod:`.graph` (feedthrough graph, algebraic loops), :mod:`.timing` (seconds per stage).
 2. **models**: :mod:`.build` (C components into FMUs), :mod:`.analysis` (scattering algebra,
    ``Z_h``, IF-OFP indices, cost ``J``), :mod:`.optimize` (the search for ``B``),
    :mod:`.identify` (impedances from recorded signals).
 3. **co-simulation**: :mod:`.system` (a validated config), :mod:`.checks_section` (its
    ``[checks]``, read with it), :mod:`.plan` (what the masters
    execute), :mod:`.master` and :mod:`.engine` (Python and compiled masters),
-   :mod:`.engines`, :mod:`.results`, :mod:`.simulate` (the API), :mod:`.transparency`.
+   :mod:`.master_choice` (which of the two runs, by ``--engine``), :mod:`.results`,
+   :mod:`.simulate` (the API), :mod:`.transparency`.
 4. **applications**: :mod:`.case` (a config as an analysis case), :mod:`.validate`,
    :mod:`.ssp`, :mod:`.system_fmu` (a system as one FMU), :mod:`.study`, :mod:`.checks` (a
    config's ``[checks]``, ``telecosim check``), :mod:`.experiment` (the Section 6 experiment),
@@ -30,9 +31,9 @@ __version__ = "0.1.0"
 
 #: The layers of the docstring, top (imported by everything) to bottom.
 LAYERS = (
-    ("paths", "config", "outputs", "spec", "fmu", "graph"),
+    ("paths", "config", "outputs", "spec", "fmu", "graph", "timing"),
     ("build", "analysis", "optimize", "identify"),
-    ("system", "checks_section", "plan", "master", "engine", "engines", "results", "simulate",
+    ("system", "checks_section", "plan", "master", "engine", "master_choice", "results", "simulate",
      "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "design",
      "showcase", "verdict", "stability_map"),

@@ -9,7 +9,7 @@ import sys
 import click
 
 from ..config import ConfigError
-from ..engines import ENGINES
+from ..master_choice import ENGINES
 
 
 def user_errors(func):
@@ -49,7 +49,7 @@ def out_option(default_help: str = "[output] dir of the config, else out/<config
 
 engine_option = click.option(
     "--engine", type=click.Choice(ENGINES), default="auto", show_default=True,
-    help="auto: the compiled engine when available, else python (both give identical numbers).")
+    help="auto: the compiled master when available, else python (both give identical numbers).")
 
 
 def cluster_options(func):

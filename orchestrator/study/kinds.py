@@ -306,20 +306,18 @@ def check(study) -> None:
     if kind in ("optimize", "evaluate_cost"):
         _case(apply_first_point(study), study.base_path)   # the base must be an analysis case
     if kind == "cosim":
-        from ..build import build_component
-        from ..simulate import load
+        from ..simulate import build_shipped, load
 
         system = load(apply_first_point(study))
         _check_cosim(doc, task, system)
-        for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
-            build_component(name)    # once here: workers run with build=False
+        build_shipped(system)    # once here: workers run with build=False
 
 
 def _check_cosim(doc, task, system) -> None:
     """The cosim options name signals the run records and valid settings (else every point
     would fail the same way after its co-simulation)."""
     from ..results import energy_signals
-    from ..engines import ENGINES
+    from ..master_choice import ENGINES
 
     recorded = {".".join(s) for s in system.record + energy_signals(system)}
     settling = task.get("settling", {})
