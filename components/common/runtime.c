@@ -217,6 +217,11 @@ __attribute__((weak)) int model_instantiate(Component *c) {
 
 __attribute__((weak)) void model_free(Component *c) { (void)c; }
 
+__attribute__((weak)) int model_start(Component *c) {
+    (void)c;
+    return 0;
+}
+
 /* ------------------------------------------------------------------ allowed states */
 
 static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepComplete",
@@ -348,6 +353,10 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     Component *c = comp;
     CHECK_STATE(c, fmi2ExitInitializationMode);
     if (!ensure_setup(c)) return fmi2Error;
+    if (model_start(c) != 0) {
+        c->state = ST_ERROR;
+        return fmi2Error;
+    }
     c->state = ST_STEP;
     log_event(c, "initialised at t = %g", c->time);
     return fmi2OK;

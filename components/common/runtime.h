@@ -104,5 +104,10 @@ int state_invalid(Component *c, const char *fmt, ...) __attribute__((format(prin
  * free whatever model_instantiate allocated, also after it failed part of the way. */
 int model_instantiate(Component *c);
 void model_free(Component *c);
+/* Optional, as above: runs at the end of fmi2ExitInitializationMode, after model_setup, for a
+ * model that must reach something outside before its first point (a network link connects to
+ * its peer); nonzero after logging: fmi2ExitInitializationMode returns fmi2Error and the
+ * instance is in the error state. */
+int model_start(Component *c);
 
 #endif
