@@ -253,9 +253,8 @@ static void estimate(PacketLink *link, const Packet *p, double t4) {
     }
 }
 
-/* p (of the peer) is delivered at t: the echo, the estimate, the silence clock */
+/* p (of the peer) is delivered at t: the echo and the estimate */
 static void delivered(PacketLink *link, const Packet *p, double t) {
-    link->last_rx = t;
     link->echo_send = p->t_send;
     link->echo_arrival = t;
     estimate(link, p, t);
@@ -304,6 +303,17 @@ static int receive_one(PacketLink *link) {
         return -1;
     }
     link->heard = 1;
+    link->last_rx = now;
+    if (p.kind == PACKET_DATA) {
+        int k, finite = p.seq >= 0;
+        for (k = 0; k < p.n; k++) finite = finite && isfinite(p.values[k]);
+        if (!finite) {
+            snprintf(link->error, sizeof link->error, "a DATA packet from %s (peer %s) is refused: "
+                     "its seq %lld is negative or a value is not finite", sender, link->peer_name,
+                     (long long)p.seq);
+            return -1;
+        }
+    }
     if (p.kind == PACKET_HELLO) {
         int answer = isnan(p.t_echo); /* the peer has not heard this end yet */
         delivered(link, &p, now);
@@ -370,6 +380,7 @@ int packet_link_poll(PacketLink *link, double until, Packet *out) {
                     (size_t)(link->queued - next) * sizeof *link->queue); /* keeps the arrival order */
             return 1;
         }
+        if (link->bye && next < 0) return 0; /* the peer has stopped: nothing more will come */
         wait = until - now;
         if (next >= 0 && link->queue[next].release - now < wait) wait = link->queue[next].release - now;
         if (!(wait > 0.0)) return 0;
@@ -406,7 +417,7 @@ double packet_link_delay(const PacketLink *link, const Packet *p) {
 
 void packet_link_close(PacketLink *link, int64_t last_seq) {
     if (link->fd < 0) return;
-    if (last_seq >= 0) packet_link_send(link, PACKET_BYE, last_seq, NULL, 0);
+    if (link->heard) packet_link_send(link, PACKET_BYE, last_seq, NULL, 0);
     close(link->fd);
     link->fd = -1;
 }

@@ -89,8 +89,8 @@ typedef struct {
     int heard;                      /* a packet of the peer has arrived */
     int bye;                        /* the peer sent BYE after its point bye_seq */
     int64_t bye_seq;
-    double last_rx;                 /* local clock of the last packet released (NaN: none) */
-    double released_at;             /* that of the DATA packet packet_link_poll gave last */
+    double last_rx;                 /* local clock of the last packet's arrival (NaN: none) */
+    double released_at;             /* release time of the DATA packet packet_link_poll gave last */
     double echo_send, echo_arrival; /* t_send and release time of that packet (NaN: none) */
     double offset, rtt;             /* the estimate of the smallest round trip (NaN: none yet):
                                        offset = peer clock - local clock */
@@ -113,13 +113,15 @@ int packet_link_hello(PacketLink *link, double timeout);
 /* send a packet of `kind` with seq and n values; 0 or -1 */
 int packet_link_send(PacketLink *link, int kind, int64_t seq, const double *values, int n);
 /* read what has arrived, waiting until the local clock `until` at the most (<= now: do not
- * wait), and release the next DATA packet that is due into *out: 1, 0 when none is due by then,
- * -1 on a refused datagram or a socket error. HELLOs are answered, BYE sets bye. */
+ * wait), and release the next DATA packet that is due into *out: 1, 0 when none is due by then
+ * (at once when the peer has sent BYE and nothing is queued), -1 on a refused datagram or a
+ * socket error. HELLOs are answered, BYE sets bye. */
 int packet_link_poll(PacketLink *link, double until, Packet *out);
 /* the one-way delay of the DATA packet packet_link_poll gave last: its release time - (t_send -
  * offset), NaN before an estimate */
 double packet_link_delay(const PacketLink *link, const Packet *p);
-/* send BYE with last_seq (unless last_seq < 0) and close; a closed link is left alone */
+/* send BYE with last_seq (the last DATA point sent, -1: none) when the peer was heard, and
+ * close; a closed link is left alone */
 void packet_link_close(PacketLink *link, int64_t last_seq);
 
 #endif
