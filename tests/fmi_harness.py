@@ -178,19 +178,23 @@ CALL_WEIGHTS = (6, 2, 6, 8, 1, 1, 2, 1, 1, 1, 1, 1, 1, 1, 2)  # legal calls more
 
 def job_calls(job: dict):
     """``job["sequences"]`` random sequences of ``job["length"]`` FMI calls, legal or not, from
-    seed ``job["seed"]``; a refused call (FMICallException) is expected, a crash is a finding."""
+    seed ``job["seed"]``; a refused call (FMICallException) is expected, a crash is a finding.
+    The parameters of ``job["hold"]`` (name: value) are set after every instantiation and
+    reset and never drawn."""
     from fmpy.fmi1 import FMICallException
 
     from orchestrator.fmu import Fmu
 
     rng = random.Random(job.get("seed", 0))
+    hold = job.get("hold", {})
     with Fmu(job["fmu"]) as fmu:
         variables = fmu.description.modelVariables
         reals = [v for v in variables if v.type == "Real"]
-        params = [v for v in variables if v.causality == "parameter"]
+        params = [v for v in variables if v.causality == "parameter" and v.name not in hold]
         stateful = fmu.description.coSimulation.canGetAndSetFMUstate
         for n in range(job["sequences"]):
             inst = fmu.instance(f"fuzz{n}", initialize=False)
+            inst.set(**hold)
             s, t, refused = inst.slave, 0.0, 0
             if rng.random() < 0.8:  # mostly from a legal initialisation, so that steps run
                 s.setupExperiment(startTime=0.0)
@@ -236,6 +240,7 @@ def job_calls(job: dict):
                         s.terminate()
                     elif call == "reset":
                         s.reset()
+                        inst.set(**hold)
                         t = 0.0
                     elif call == "setup":
                         s.setupExperiment(startTime=0.0)

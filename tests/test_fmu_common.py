@@ -1,4 +1,4 @@
-"""What importers expect of every FMU, for all ten components.
+"""What importers expect of every FMU, for all eleven components.
 
 Each test calls the shared check of ``orchestrator.validate`` (the same as ``telecosim
 validate``) and adds its own assertions. Inputs are deterministic multisines per input.
@@ -17,8 +17,8 @@ from orchestrator.spec import component_names, load_spec
 NAMES = component_names()
 
 
-def test_all_ten_components_are_covered():
-    assert len(NAMES) == 10
+def test_all_eleven_components_are_covered():
+    assert len(NAMES) == 11
     assert set(fmi.BAD_PARAMETERS) == set(NAMES)
 
 
@@ -36,8 +36,9 @@ def test_fmu_layout(fmus, name):
         xml = archive.read("modelDescription.xml").decode()
     assert {"modelDescription.xml", f"binaries/linux64/{name}.so", "sources/build.sh",
             "sources/model.c", "sources/runtime.c"} <= files
+    stateful = "true" if load_spec(name).can_get_fmu_state else "false"  # a NetworkLink: false
     for capability in ("canGetAndSetFMUstate", "canSerializeFMUstate"):
-        assert f'{capability}="true"' in xml
+        assert f'{capability}="{stateful}"' in xml
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -16,7 +16,7 @@ import pytest
 from fmi_harness import run_job, split_state, state_layout
 
 from orchestrator.fmu import Fmu
-from orchestrator.spec import component_names
+from orchestrator.spec import component_names, load_spec
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
@@ -43,8 +43,33 @@ COMMON = [{"values": {"state": 9}}, {"values": {"setup_dirty": 2}}, {"values": {
           {"values": {"time": "inf"}}, {"values": {"dr_set[0]": 3}}]
 
 
+STATELESS = [n for n in component_names() if not load_spec(n).can_get_fmu_state]
+"""Components whose spec says the runtime cannot copy their state (a NetworkLink holds a
+network connection): they have no FMU state to craft."""
+
+
 def test_every_component_has_crafted_cases():
-    assert set(CASES) == set(component_names())
+    assert set(CASES) == set(component_names()) - set(STATELESS)
+
+
+@pytest.mark.parametrize("name", STATELESS)
+def test_a_component_without_fmu_state_refuses_every_state_function(fmus, name):
+    """canGetAndSetFMUstate = false in its modelDescription.xml, and each FMU-state function
+    fails with a message saying it is not provided (never a state that is not the run's)."""
+    from fmpy.fmi1 import FMICallException
+
+    with Fmu(fmus[name]) as fmu:
+        assert not fmu.description.coSimulation.canGetAndSetFMUstate
+        assert not fmu.description.coSimulation.canSerializeFMUstate
+        inst = fmu.instance()
+        inst.step(1e-3)
+        for call in (inst.slave.getFMUstate, lambda: inst.slave.deSerializeFMUstate(b"TCSIMST3" + bytes(64))):
+            with pytest.raises(FMICallException):
+                call()
+        errors = inst.errors()
+        inst.close()
+    for function in ("fmi2GetFMUstate", "fmi2DeSerializeFMUstate"):
+        assert f"{function}: not provided by this FMU" in errors, errors
 
 
 def _cases(fmu_path, name):

@@ -24,11 +24,15 @@ from test_fmu_state import CASES, _cases
 from test_system_plan import CORRUPTIONS, _after, corrupted, plan_lines
 
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.spec import component_names
+from orchestrator.spec import component_names, load_spec
 
 pytestmark = pytest.mark.sanitizers
 
 ENGINE_CONFIGS = ["section5.toml", "eye_surgery.toml", "variants/section5_tdpa_direct.toml"]
+# parameters the random calls leave alone: a NetworkLink looped back to itself answers at once,
+# where random ports and long time-outs would only measure waits for a peer that is not there
+HOLD = {"NetworkLink": {"peer_host": "127.0.0.1", "peer_port": 0, "local_port": 0,
+                        "connect_timeout": 0.2, "peer_timeout": 0.2}}
 
 
 def _libasan() -> str:
@@ -68,9 +72,11 @@ def test_component_under_sanitizers(asan, tmp_path, name):
     env, folder = asan
     fmu = str(folder / "fmus" / f"{name}.fmu")
     results, proc, done = run_job({"kind": "calls", "fmu": fmu, "sequences": 40, "length": 60,
-                                   "seed": 16}, tmp_path, env)
+                                   "seed": 16, "hold": HOLD.get(name, {})}, tmp_path, env)
     _no_findings(proc, done, f"{name}: random FMI calls")
     assert sum(r["refused"] for r in results) > 0  # the illegal calls were made, and refused
+    if not load_spec(name).can_get_fmu_state:  # no state to craft (tests/test_fmu_state.py)
+        return
     results, proc, done = run_job({"kind": "states", "fmu": fmu, "cases": _cases(fmu, name),
                                    "random": 300, "seed": 16}, tmp_path, env)
     _no_findings(proc, done, f"{name}: crafted and flipped states")
@@ -78,7 +84,7 @@ def test_component_under_sanitizers(asan, tmp_path, name):
 
 
 def test_every_component_is_fuzzed():
-    assert set(CASES) == set(component_names())
+    assert set(CASES) == {n for n in component_names() if load_spec(n).can_get_fmu_state}
 
 
 def test_system_fmu_under_sanitizers(asan, tmp_path):

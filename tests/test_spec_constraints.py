@@ -21,7 +21,12 @@ DECLARED = [(name, v) for name in component_names() for v in load_spec(name).var
             if v.items or v.min is not None or v.max is not None]
 
 
-def _rejected(path, name, value):
+# set before the parameter under test: a NetworkLink whose peer_port names no peer waits its
+# connect_timeout (10 s) for one; 0.2 s is enough to see that its parameters are accepted
+QUICK = {"NetworkLink": {"connect_timeout": 0.2}}
+
+
+def _rejected(path, name, value, component=None):
     """Whether the FMU itself refuses ``name = value`` (its error names the parameter)."""
     from fmpy.fmi1 import FMICallException
 
@@ -31,7 +36,7 @@ def _rejected(path, name, value):
             inst.slave.setupExperiment(startTime=0.0)
             inst.slave.enterInitializationMode()
             try:  # an Enumeration's fmi2SetInteger refuses a non-item at once
-                inst.set(**{name: value})
+                inst.set(**{**QUICK.get(component, {}), name: value})
                 inst.slave.exitInitializationMode()
             except FMICallException:
                 pass
@@ -71,9 +76,9 @@ def test_the_declaration_agrees_with_the_fmu(fmu, component, variable):
     FMU may still refuse them for another one, e.g. profile = "csv" without a file)."""
     path = fmu(component)
     for value in _bad_values(variable):
-        assert _rejected(path, variable.name, value), (component, variable.name, value)
+        assert _rejected(path, variable.name, value, component), (component, variable.name, value)
     for value in _good_values(variable):
-        assert not _rejected(path, variable.name, value), (component, variable.name, value)
+        assert not _rejected(path, variable.name, value, component), (component, variable.name, value)
 
 
 @pytest.mark.parametrize("override, words", [

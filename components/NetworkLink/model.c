@@ -55,6 +55,8 @@ int model_setup(Component *c) {
     ok &= check_nonneg(c, "emulate_delay", R(emulate_delay));
     ok &= check_nonneg(c, "emulate_jitter", R(emulate_jitter));
     ok &= check_range(c, "emulate_loss", R(emulate_loss), 0.0, 1.0);
+    ok &= check_range(c, "peer_port", I(peer_port), 0, 65535);
+    ok &= check_range(c, "local_port", I(local_port), 0, 65535);
     if (I(delay_steps) < 1) {
         log_error(c, "parameter delay_steps = %d is invalid: it must be >= 1 (a value reaches the "
                   "other end one step later at the soonest)", I(delay_steps));

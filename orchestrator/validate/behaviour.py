@@ -403,6 +403,26 @@ def check_delay_channel(path, h: float = H, n: int = 200) -> Outcome:
                    "(limit 1e-12)", {"error": error})
 
 
+def check_link_loopback(path, h: float = H, n: int = 200) -> Outcome:
+    """A NetworkLink looped back to itself (its defaults: peer_port 0), in lock step with N = 1
+    and 4: each end delivers what it sent N points before (0 before point N), bit for bit (the
+    values cross as their IEEE 754 bytes); the right end adds d."""
+    rng = np.random.default_rng(11)
+    sent, d = rng.standard_normal(n), rng.standard_normal(n)
+    worst = 0.0
+    with Fmu(path) as fmu:
+        for steps in (1, 4):
+            want = np.concatenate([np.zeros(steps), sent[:n - steps]])
+            for end, inputs, output, extra in (("left", {"u_l": sent}, "v_l", 0.0),
+                                               ("right", {"v_r": sent, "d": d}, "u_r", d)):
+                inst = fmu.instance(parameters={"end": end, "delay_steps": steps})
+                got = inst.run(h, [output], inputs)[:, 0]
+                inst.close()
+                worst = max(worst, float(np.max(np.abs(got - (want + extra)))))
+    return Outcome(worst == 0.0, f"N = 1, 4, both ends: max difference {worst:.1e} (exact)",
+                   {"error": worst})
+
+
 TDPA_OUTPUTS = ("v_l", "u_r", "E_obs", "W_l", "W_r", "E_pc_l", "E_pc_r")
 
 
@@ -514,6 +534,8 @@ def behaviour_checks(name: str, fmus: dict) -> list:
         return [("sine profile, impedance law", lambda: check_human(path))]
     if name == "DelayChannel":
         return [("integer/fractional delays", lambda: check_delay_channel(path))]
+    if name == "NetworkLink":
+        return [("looped back: lock step delivers k - N", lambda: check_link_loopback(path))]
     if name == "TdpaChannel":
         checks = [("observers, controllers vs reference", lambda: check_tdpa_constant(path))]
         if "DelayChannel" in fmus:

@@ -41,11 +41,18 @@ def input_signals(fmu: Fmu, n: int, h: float, seed: int = 0) -> dict[str, np.nda
     return signals
 
 
+WALL_CLOCK_OUTPUTS = {"NetworkLink": ("delay", "offset", "rtt")}
+"""Outputs that measure the wall clock (a packet's delay, the clock estimate), which no two runs
+share: left out of the records the checks compare bit for bit."""
+
+
 def record(inst: Instance, inputs: dict[str, np.ndarray], h: float, start: int = 0,
            stop: int | None = None) -> np.ndarray:
-    """:meth:`Instance.run <orchestrator.fmu.Instance.run>` recording every Real output, in
-    the order of ``Fmu.names("output")``."""
-    return inst.run(h, inst.fmu.names("output", "Real"), inputs, start=start, stop=stop)
+    """:meth:`Instance.run <orchestrator.fmu.Instance.run>` recording every Real output but
+    the :data:`WALL_CLOCK_OUTPUTS`, in the order of ``Fmu.names("output")``."""
+    measured = WALL_CLOCK_OUTPUTS.get(inst.fmu.name, ())
+    names = [n for n in inst.fmu.names("output", "Real") if n not in measured]
+    return inst.run(h, names, inputs, start=start, stop=stop)
 
 
 def check_fmpy_validation(path) -> Outcome:
@@ -123,8 +130,11 @@ def check_zero_step(path, n: int = 300, at: int = 100) -> Outcome:
 
 def check_fmu_state(path, n: int = 400, split: int = 150) -> Outcome:
     """Get/set and serialise/deserialise of the FMU state reproduce a continued run bit for bit
-    (:func:`orchestrator.fmu.replay_from_state` from point ``split``)."""
+    (:func:`orchestrator.fmu.replay_from_state` from point ``split``); an FMU that declares
+    ``canGetAndSetFMUstate="false"`` (a NetworkLink) must refuse fmi2GetFMUstate, saying so."""
     with Fmu(path) as fmu:
+        if not fmu.description.coSimulation.canGetAndSetFMUstate:
+            return _check_no_fmu_state(fmu)
         signals = input_signals(fmu, n, H, 4)
         first, second = fmu.instance("original"), fmu.instance("fresh")
         reference, restored, deserialised = replay_from_state(
@@ -136,6 +146,21 @@ def check_fmu_state(path, n: int = 400, split: int = 150) -> Outcome:
     return Outcome(ok_set and ok_ser,
                    f"set state: {'identical' if ok_set else 'DIFFERS'}; "
                    f"deserialised: {'identical' if ok_ser else 'DIFFERS'}")
+
+
+def _check_no_fmu_state(fmu: Fmu) -> Outcome:
+    from fmpy.fmi1 import FMICallException
+
+    inst = fmu.instance("stateless")
+    try:
+        inst.slave.getFMUstate()
+        refused = False
+    except FMICallException:
+        refused = True
+    said = any("fmi2GetFMUstate: not provided by this FMU" in e for e in inst.errors())
+    inst.close()
+    return Outcome(refused and said, "fmi2GetFMUstate refused: not provided (canGetAndSetFMUstate "
+                   "= false)" if refused and said else "fmi2GetFMUstate was not refused with a message")
 
 
 # Bad parameters (negative mass or delay, det B = 0, ill-conditioned M, and each component's
@@ -178,6 +203,14 @@ BAD_PARAMETERS = {
                      "negative gain Kd": ({"mode": "pd", "Kd": -1.0}, ["Kd"]),
                      "mode not an item": ({"mode": 0}, ["mode"]),
                      "scheme not an item": ({"scheme": 3}, ["scheme"])},
+    "NetworkLink": {"delay_steps < 1": ({"delay_steps": 0}, ["delay_steps"]),
+                    "step <= 0": ({"step": 0.0}, ["step"]),
+                    "tdpa not an item": ({"tdpa": 4}, ["tdpa"]),
+                    "b <= 0": ({"tdpa": 3, "b": -1.0}, ["b"]),
+                    "local_port > 65535": ({"local_port": 70000}, ["local_port"]),
+                    "emulation in lockstep": ({"emulate_loss": 0.1}, ["emulate_loss", "realtime"]),
+                    "peer_host that does not resolve": ({"peer_host": "no.such.host.invalid"},
+                                                        ["peer_host"])},
     "SpringDamper": {"negative k": ({"k": -500.0}, ["k"]), "negative b": ({"b": -1.0}, ["b"])},
     "MassSpringDamper": {"negative mass m": ({"m": -1.0}, ["m"]),
                          "negative b": ({"b": -1.0}, ["b"]), "negative k": ({"k": -1.0}, ["k"])},
