@@ -190,10 +190,10 @@ static int take_lockstep(Component *c, const Packet *p, long long want) {
 
 static void log_silent(Component *c, double t, const char *waiting) {
     ModelData *m = &c->m;
-    log_error(c, "fmi2DoStep: the peer at %s is silent: nothing for %g s (peer_timeout) at step %lld "
-              "(t = %g s)%s; last heard at step %lld (t = %g s); the rows so far are kept (check that "
-              "the other half still runs)", m->link.peer_name, R(peer_timeout), m->k, t, waiting,
-              m->k_heard, c->start_time + (double)m->k_heard * R(step));
+    log_error(c, "fmi2DoStep: the peer at %s is silent: nothing for %g s (peer_timeout) in the step "
+              "to point %lld (t = %g s)%s; silent since point %lld (t = %g s); the rows so far are "
+              "kept (check that the other half still runs)", m->link.peer_name, R(peer_timeout), m->k,
+              t, waiting, m->k_heard, c->start_time + (double)m->k_heard * R(step));
 }
 
 /* lockstep: wait for the peer's packet of point want; 0 or 1 after logging */

@@ -1,0 +1,401 @@
+"""NetworkLink: one end of the channel over UDP on loopback (docs/components.md, NetworkLink;
+docs/deploy.md, the packet and the link).
+
+Two links run in two threads (fmpy's calls release the GIL, so a lock-step end that waits for
+its peer lets the other run), or one link runs against a peer written here from the documented
+packet layout with Python's struct (an independent implementation of the format). Nothing is
+timed: a test waits on a state (a handshake packet, a count of delivered packets) with a bound
+that only turns a hang into a failure.
+"""
+
+import math
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from fmpy.fmi1 import FMICallException
+
+from orchestrator.fmu import Fmu
+
+H = 1e-3
+HEADER = struct.Struct("<4sHHQqdddH6s")  # the 56 bytes of docs/deploy.md
+HELLO, DATA, BYE = 1, 2, 3
+BOUND = 20.0  # s: a hang fails the test after this long (never reached when the code works)
+
+
+def fnv1a64(text: str) -> int:
+    h = 14695981039346656037
+    for byte in text.encode():
+        h = ((h ^ byte) * 1099511628211) % 2**64
+    return h
+
+
+def identity(session="", step=H, mode="lockstep", delay_steps=1, tdpa="none", values=1) -> int:
+    """The hash a link sends, from the identity string of docs/deploy.md."""
+    return fnv1a64(f"{session};step={step:.17g};mode={mode};delay_steps={delay_steps};"
+                   f"tdpa={tdpa};values={values}")
+
+
+def splitmix64(state: int) -> tuple[int, int]:
+    state = (state + 0x9E3779B97F4A7C15) % 2**64
+    z = state
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) % 2**64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) % 2**64
+    return state, z ^ (z >> 31)
+
+
+def emulation_draw(seed, seq, delay, jitter, loss) -> tuple[bool, float]:
+    """(lost, extra delay) of the DATA packet seq, as docs/deploy.md states the draw."""
+    state = (seed + (seq + 1) * 0x9E3779B97F4A7C15) % 2**64
+    state, a = splitmix64(state)
+    state, b = splitmix64(state)
+    u_loss, u_jitter = (a >> 11) * 2.0**-53, (b >> 11) * 2.0**-53
+    return loss > 0 and u_loss < loss, delay + jitter * u_jitter
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Peer:
+    """The other end, in Python: receives the link's packets, answers its HELLO, sends DATA."""
+
+    def __init__(self):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(BOUND)
+        self.port = self.sock.getsockname()[1]
+        self.link = None  # the link's address
+        self.hash = None
+
+    def receive(self):
+        data, self.link = self.sock.recvfrom(4096)
+        fields = HEADER.unpack_from(data)
+        values = struct.unpack_from(f"<{fields[8]}d", data, HEADER.size)
+        return fields, values, len(data)
+
+    def send(self, kind, seq=0, values=(), hash=None, t_echo=math.nan, t_held=math.nan, size=None,
+             **changes):
+        """A packet to the link; ``changes`` replace header fields, ``size`` cuts the datagram."""
+        fields = {"magic": b"TCSL", "version": 1, "kind": kind, "hash": self.hash if hash is None else hash,
+                  "seq": seq, "t_send": time.monotonic(), "t_echo": t_echo, "t_held": t_held,
+                  "n": len(values), "reserved": bytes(6), **changes}
+        data = HEADER.pack(*fields.values()) + struct.pack(f"<{len(values)}d", *values)
+        self.sock.sendto(data[:size], self.link)
+
+    def answer_hello(self, hash=None):
+        """Wait for the link's HELLO; answer it (with another hash when given)."""
+        fields, _, _ = self.receive()
+        while fields[2] != HELLO:
+            fields, _, _ = self.receive()
+        self.hash = fields[3]
+        self.send(HELLO, hash=hash, t_echo=fields[5], t_held=0.0)
+        return fields
+
+    def close(self):
+        self.sock.close()
+
+
+@pytest.fixture
+def link_fmu(fmu):
+    with Fmu(fmu("NetworkLink")) as archive:
+        yield archive
+
+
+def connect(link_fmu, peer, name="link", hash=None, **parameters):
+    """A link initialised against ``peer`` (which answers its HELLO in a thread)."""
+    answered = {}
+    thread = threading.Thread(target=lambda: answered.update(hello=peer.answer_hello(hash)))
+    thread.start()
+    try:
+        inst = link_fmu.instance(name, {"peer_port": peer.port, "local_port": free_port(), **parameters})
+    finally:
+        thread.join(BOUND)
+    return inst, answered["hello"]
+
+
+def run_pair(link_fmu, n, left, right, inputs_left, inputs_right, outputs):
+    """Both ends in two threads over loopback, ``n`` points each: {end: rows of outputs}."""
+    ports = {"left": free_port(), "right": free_port()}
+    rows, errors = {}, {}
+
+    def run(end, parameters, inputs):
+        other = "right" if end == "left" else "left"
+        try:
+            inst = link_fmu.instance(end, {"end": end, "local_port": ports[end], "peer_port": ports[other],
+                                           **parameters})
+            rows[end] = inst.run(H, outputs, inputs)
+            inst.close()
+        except FMICallException as exc:
+            errors[end] = exc
+
+    threads = [threading.Thread(target=run, args=("left", left, inputs_left)),
+               threading.Thread(target=run, args=("right", right, inputs_right))]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(BOUND)
+    assert not errors, errors
+    return rows
+
+
+def test_lock_step_delivers_the_peers_value_of_k_minus_n_bit_for_bit(link_fmu):
+    n, steps = 300, 5
+    rng = np.random.default_rng(3)
+    u_l, v_r, d = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
+    outputs = ["v_l", "u_r", "age", "received", "lost", "stale"]
+    rows = run_pair(link_fmu, n, {"delay_steps": steps}, {"delay_steps": steps},
+                    {"u_l": u_l}, {"v_r": v_r, "d": d}, outputs)
+    left, right = rows["left"], rows["right"]
+    before = np.zeros(steps)
+    assert np.array_equal(left[:, 0], np.concatenate([before, v_r[:n - steps]]))  # exact: the bytes
+    assert np.array_equal(right[:, 1], np.concatenate([before, u_l[:n - steps]]) + d)
+    for end in (left, right):
+        k = np.arange(n)
+        assert np.array_equal(end[steps:, 2], np.full(n - steps, steps))  # age = N
+        assert np.array_equal(end[:, 3], np.maximum(k - steps + 1, 0))  # one packet per point
+        assert not end[:, 4].any() and not end[:, 5].any()  # nothing lost, nothing stale
+    assert not left[:, 1].any() and not right[:, 0].any()  # the other end's port stays 0
+
+
+def test_offset_on_one_machine_is_within_half_the_round_trip(link_fmu):
+    """One clock: the true offset is 0, and NTP's estimate lies within rtt/2 of the true one
+    (RFC 5905, section 8: the offset error is bounded by half the round trip), so |offset| <=
+    rtt/2 (plus 1e-9 s for the subtraction of clock readings near 1e5 s); the round trip on
+    loopback is positive and below the 0.1 s no loopback takes."""
+    n = 200
+    rows = run_pair(link_fmu, n, {"delay_steps": 2}, {"delay_steps": 2}, {"u_l": np.ones(n)},
+                    {"v_r": np.ones(n)}, ["offset", "rtt", "delay"])
+    for end in rows.values():
+        offset, rtt, delay = end[-1]
+        assert 0.0 < rtt < 0.1
+        assert abs(offset) <= rtt / 2 + 1e-9
+        assert delay >= 0.0
+
+
+@pytest.mark.parametrize("lanes", ["wave", "velocity_force"])
+def test_tdpa_ends_keep_their_output_energy_below_what_they_received(link_fmu, fmu, lanes):
+    """Each end's controller holds E_out <= R exactly (W = R - E_out >= 0, no tolerance) while it
+    acts (E_pc > 0), and the pair gives the TdpaChannel's ends with T = N h bit for bit."""
+    from orchestrator.validate.behaviour import tdpa_inputs, tdpa_run
+
+    n, steps = 600, 3
+    s_l, s_r, d = tdpa_inputs(n, H, seed=2)
+    s_l, s_r = 20 * s_l, 20 * s_r  # the disturbance d brings energy neither end sent
+    tdpa = {"delay_steps": steps, "tdpa": lanes, "b": 2.0}
+    rows = run_pair(link_fmu, n, tdpa, tdpa, {"u_l": s_l}, {"v_r": s_r, "d": d},
+                    ["v_l", "u_r", "E_in", "E_out", "E_pc", "W"])
+    for end in rows.values():
+        assert np.all(end[:, 5] >= 0.0) and np.all(end[:, 3] >= 0.0)
+    assert rows["left"][-1, 4] > 0.0 or rows["right"][-1, 4] > 0.0  # a controller acted
+    channel = tdpa_run(fmu("TdpaChannel"), {"T1": steps * H, "T2": steps * H, "lanes": lanes, "b": 2.0},
+                       s_l, s_r, d, H)
+    assert np.array_equal(rows["left"][:, 0], channel["v_l"])
+    assert np.array_equal(rows["right"][:, 1], channel["u_r"])
+    assert np.array_equal(rows["left"][:, 4], channel["E_pc_l"])
+    assert np.array_equal(rows["right"][:, 4], channel["E_pc_r"])
+
+
+def step_until(inst, done, what):
+    """Step a realtime link until ``done()`` (a state, not a time); BOUND s turns a hang into a
+    failure."""
+    limit = time.monotonic() + BOUND
+    while not done():
+        assert time.monotonic() < limit, f"never {what}"
+        inst.step(H)
+
+
+def test_realtime_delivers_the_newest_in_order_holds_on_loss_and_drops_stale(link_fmu):
+    peer = Peer()
+    inst, hello = connect(link_fmu, peer, mode="realtime", peer_timeout=BOUND)
+    assert hello[:3] == (b"TCSL", 1, HELLO) and hello[8] == 0
+    assert hello[3] == identity(mode="realtime")  # the documented identity string, hashed
+    order = [0, 1, 3, 2, 5, 4, 8]  # 2 and 4 after a newer one: stale; 6 and 7 never sent: lost
+    for seq in order:
+        peer.send(DATA, seq, [10.0 + seq])
+    count = lambda: sum(inst.get("received", "stale"))  # noqa: E731
+    step_until(inst, lambda: count() == len(order), "took every packet")
+    v_l, received, lost, stale = inst.get("v_l", "received", "lost", "stale")
+    assert (v_l, received, lost, stale) == (18.0, 5.0, 4.0, 2.0)
+    for _ in range(5):  # nothing more arrives: the last value held
+        inst.step(H)
+        assert inst.get("v_l") == [18.0]
+    peer.close()
+    inst.close()
+
+
+def test_the_emulation_loses_and_reorders_as_its_seeded_draws_say(link_fmu):
+    """Packets sent in one burst are read by the link's next step together; each is released at
+    that time plus its drawn extra delay, so the order of release is that of the draws (seed 6:
+    no two closer than 1 ms, far more than the microseconds between reading two datagrams)."""
+    seed, delay, jitter, loss, count = 6, 0.01, 0.2, 0.25, 24
+    draws = [emulation_draw(seed, seq, delay, jitter, loss) for seq in range(count)]
+    kept = sorted((extra, seq) for seq, (lost, extra) in enumerate(draws) if not lost)
+    assert min(b[0] - a[0] for a, b in zip(kept, kept[1:])) > 1e-3  # the premise, from the draws
+    newest, stale_expected = -1, 0
+    for _, seq in kept:  # the release order
+        stale_expected += seq < newest
+        newest = max(newest, seq)
+    assert stale_expected > 0 and len(kept) < count  # the draws do reorder and lose
+    peer = Peer()
+    inst, _ = connect(link_fmu, peer, mode="realtime", peer_timeout=BOUND, emulate_delay=delay,
+                      emulate_jitter=jitter, emulate_loss=loss, seed=seed)
+    for seq in range(count):
+        peer.send(DATA, seq, [100.0 + seq])
+    step_until(inst, lambda: sum(inst.get("received", "stale")) == len(kept), "released every kept packet")
+    v_l, received, lost, stale, age, link_delay = inst.get("v_l", "received", "lost", "stale", "age", "delay")
+    assert v_l == 100.0 + newest
+    assert stale == stale_expected and received == len(kept) - stale_expected
+    assert lost == newest + 1 - received
+    assert link_delay >= draws[newest][1] - 1e-3  # the emulated delay is part of the one measured
+    assert age > 0
+    peer.close()
+    inst.close()
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"size": 60}, "size 60 is not 56 + 8 n for n = 1 (64)"),
+    ({"version": 2}, "version 2 is not 1"),
+    ({"magic": b"XXXX"}, 'is not "TCSL"'),
+    ({"reserved": b"\0\0\x01\0\0\0"}, "reserved byte 52 is 1"),
+    ({"values": [1.0, 2.0, 3.0]}, "carries 3 values, this end expects 1"),
+    ({"kind": 7}, "kind 7 is not 1 (HELLO), 2 (DATA) or 3 (BYE)"),
+    ({"hash": 12345}, "its identity hash 0000000000003039 differs"),
+])
+def test_a_malformed_datagram_stops_the_step_with_a_clear_error(link_fmu, change, words):
+    peer = Peer()
+    inst, _ = connect(link_fmu, peer, mode="realtime", peer_timeout=BOUND)
+    values, kind = change.pop("values", [1.0]), change.pop("kind", DATA)
+    peer.send(kind, 0, values, **change)
+    with pytest.raises(FMICallException):
+        step_until(inst, lambda: False, "refused the datagram")
+    errors = " ".join(inst.errors())
+    assert words in errors and f"127.0.0.1:{peer.sock.getsockname()[1]}" in errors, errors
+    assert "fmi2DoStep at step" in errors
+    inst.free()
+    peer.close()
+
+
+def test_a_peer_with_another_configuration_is_refused_at_the_handshake(link_fmu):
+    peer = Peer()
+    thread = threading.Thread(target=peer.answer_hello, args=(identity(session="theirs"),))
+    thread.start()
+    inst = link_fmu.instance("link", initialize=False)
+    with pytest.raises(FMICallException):
+        inst.initialize(peer_port=peer.port, local_port=free_port(), session="mine")
+    thread.join(BOUND)
+    errors = " ".join(inst.errors())
+    assert f"{identity(session='theirs'):016x} differs from this end's {identity(session='mine'):016x}" in errors
+    assert "telecosim split" in errors and "fmi2ExitInitializationMode" in errors
+    inst.free()
+    peer.close()
+
+
+def test_a_local_port_in_use_names_the_parameter(link_fmu):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("0.0.0.0", 0))
+        port = holder.getsockname()[1]
+        inst = link_fmu.instance("link", initialize=False)
+        with pytest.raises(FMICallException):
+            inst.initialize(local_port=port, peer_port=free_port())
+        errors = " ".join(inst.errors())
+        inst.free()
+    assert f"port {port} in use (parameter local_port)" in errors and "choose another local_port" in errors
+
+
+def test_no_peer_within_the_connect_timeout(link_fmu):
+    port = free_port()
+    inst = link_fmu.instance("link", initialize=False)
+    with pytest.raises(FMICallException):
+        inst.initialize(peer_port=port, local_port=free_port(), connect_timeout=0.2)
+    errors = " ".join(inst.errors())
+    inst.free()
+    assert f"no peer at 127.0.0.1:{port} within 0.2 s (connect_timeout): start the other half" in errors
+
+
+def test_a_host_that_does_not_resolve_names_peer_host(link_fmu):
+    inst = link_fmu.instance("link", initialize=False)
+    with pytest.raises(FMICallException):
+        inst.initialize(peer_host="no.such.host.invalid", peer_port=5000)
+    errors = " ".join(inst.errors())
+    inst.free()
+    assert "peer_host 'no.such.host.invalid' does not resolve" in errors
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_a_silent_peer_is_a_fault_that_says_when(link_fmu, mode):
+    peer = Peer()
+    inst, _ = connect(link_fmu, peer, mode=mode, peer_timeout=0.2)
+    for seq in range(5):
+        peer.send(DATA, seq, [float(seq)])
+    with pytest.raises(FMICallException):
+        step_until(inst, lambda: False, "noticed the silence")
+    errors = " ".join(inst.errors())
+    assert "is silent: nothing for 0.2 s (peer_timeout)" in errors and "silent since point" in errors
+    if mode == "lockstep":  # the step to point 6 needs the peer's point 5, which never comes
+        assert "in the step to point 6 (t = 0.006 s) waiting for its step 5" in errors, errors
+    assert inst.get("received") == [5.0]  # what came before is kept
+    inst.free()
+    peer.close()
+
+
+def test_the_link_sends_its_input_of_point_k_and_bye_at_the_end(link_fmu):
+    peer = Peer()
+    inst, _ = connect(link_fmu, peer, mode="realtime", peer_timeout=BOUND, end="right")
+    for k in range(3):
+        inst.set(v_r=0.5 * k, u_l=99.0)  # the left port is ignored at the right end
+        inst.step(H)
+    inst.close()
+    packets = [peer.receive() for _ in range(4)]
+    assert [(f[2], f[4], v) for f, v, _ in packets] == [(DATA, 0, (0.0,)), (DATA, 1, (0.5,)),
+                                                        (DATA, 2, (1.0,)), (BYE, 2, ())]
+    assert all(size == 56 + 8 * len(v) for _, v, size in packets)
+    assert all(f[9] == bytes(6) for f, _, _ in packets)
+    peer.close()
+
+
+def test_a_silent_peer_stops_telecosim_run_with_the_rows_kept(tmp_path):
+    """End to end: the master stops at the faulty step, writes the rows before it and says why."""
+    peer = Peer()
+    config = tmp_path / "half.toml"
+    config.write_text(f"""connections = []
+[simulation]
+start = 0.0
+stop = 1.0
+step = 0.001
+[components.link]
+fmu = "NetworkLink"
+peer_port = {peer.port}
+local_port = {free_port()}
+peer_timeout = 0.2
+u_l = 0.0
+v_r = 0.0
+d = 0.0
+""")
+
+    def serve():
+        peer.answer_hello()
+        for seq in range(10):
+            peer.send(DATA, seq, [float(seq)])
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    from orchestrator.cli import main
+
+    result = CliRunner().invoke(main, ["run", str(config), "--out", str(tmp_path / "out")])
+    thread.join(BOUND)
+    peer.close()
+    assert result.exit_code != 0 and "Traceback" not in result.output
+    assert "is silent" in result.output and "in the step to point 11" in result.output, result.output
+    import json
+
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "silent" in summary["error"]
+    lines = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    assert len(lines) - 1 == 11  # the points 0..10, whose values had come
