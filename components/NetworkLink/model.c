@@ -69,6 +69,12 @@ int model_setup(Component *c) {
                   "to realtime");
         ok = 0;
     }
+    if (ok && (R(emulate_delay) + R(emulate_jitter)) / R(step) > PACKET_QUEUE - 1) {
+        log_error(c, "parameters emulate_delay + emulate_jitter = %g s hold back up to %.0f packets at "
+                  "step %g s; the release queue holds %d: lower them", R(emulate_delay) + R(emulate_jitter),
+                  ceil((R(emulate_delay) + R(emulate_jitter)) / R(step)) + 1, R(step), PACKET_QUEUE);
+        ok = 0;
+    }
     if (!ok) return 1;
     c->m.end = I(end) == END_LEFT ? TDPA_LEFT : TDPA_RIGHT;
     c->m.nv = I(tdpa) == TDPA_NONE ? 1 : 2;

@@ -37,7 +37,7 @@
 #define PACKET_HEADER_SIZE 56
 #define PACKET_MAX_VALUES 16                                   /* the most values this code carries */
 #define PACKET_MAX_SIZE (PACKET_HEADER_SIZE + 8 * PACKET_MAX_VALUES)
-#define PACKET_QUEUE 256       /* the emulation's release queue: packets held back at once */
+#define PACKET_QUEUE 1024      /* the emulation's release queue: packets held back at once */
 #define PACKET_HELLO_EVERY 0.02 /* s between the HELLOs of the handshake */
 
 enum { PACKET_HELLO = 1, PACKET_DATA = 2, PACKET_BYE = 3 };

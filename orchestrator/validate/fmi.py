@@ -209,6 +209,8 @@ BAD_PARAMETERS = {
                     "b <= 0": ({"tdpa": 3, "b": -1.0}, ["b"]),
                     "local_port > 65535": ({"local_port": 70000}, ["local_port"]),
                     "emulation in lockstep": ({"emulate_loss": 0.1}, ["emulate_loss", "realtime"]),
+                    "emulation beyond the release queue": ({"mode": 2, "emulate_delay": 1.5},
+                                                           ["emulate_delay", "emulate_jitter"]),
                     "peer_host that does not resolve": ({"peer_host": "no.such.host.invalid"},
                                                         ["peer_host"])},
     "SpringDamper": {"negative k": ({"k": -500.0}, ["k"]), "negative b": ({"b": -1.0}, ["b"])},
