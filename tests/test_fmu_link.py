@@ -249,11 +249,14 @@ def test_the_emulation_loses_and_reorders_as_its_seeded_draws_say(link_fmu):
     for seq in range(count):
         peer.send(DATA, seq, [100.0 + seq])
     step_until(inst, lambda: sum(inst.get("received", "stale")) == len(kept), "released every kept packet")
-    v_l, received, lost, stale, age, link_delay = inst.get("v_l", "received", "lost", "stale", "age", "delay")
+    v_l, received, lost, stale, age, link_delay, rtt = inst.get("v_l", "received", "lost", "stale", "age",
+                                                                "delay", "rtt")
     assert v_l == 100.0 + newest
     assert stale == stale_expected and received == len(kept) - stale_expected
     assert lost == newest + 1 - received
-    assert link_delay >= draws[newest][1] - 1e-3  # the emulated delay is part of the one measured
+    # the emulated delay is part of the one measured, which is offset-corrected: the offset's
+    # error is at most rtt/2 (here the Python peer's answer to the HELLO is the only sample)
+    assert link_delay >= draws[newest][1] - rtt / 2 - 1e-9
     assert age > 0
     peer.close()
     inst.close()

@@ -145,9 +145,9 @@ int model_outputs(Component *c) {
     R(u_r) = c->m.end == TDPA_RIGHT ? out : zero;
     R(delay) = c->m.have ? c->m.delay : 0.0;
     R(age) = c->m.have ? (double)(c->m.k - c->m.seq) : 0.0;
-    R(received) = (double)c->m.received;
-    R(lost) = (double)c->m.lost;
-    R(stale) = (double)c->m.stale;
+    R(received) = c->m.received;
+    R(lost) = c->m.lost;
+    R(stale) = c->m.stale;
     R(offset) = isnan(c->m.link.offset) ? 0.0 : c->m.link.offset;
     R(rtt) = isnan(c->m.link.rtt) ? 0.0 : c->m.link.rtt;
     return 0;
@@ -168,7 +168,7 @@ static void take_realtime(ModelData *m, const Packet *p) {
         m->stale++;
         return;
     }
-    m->lost += m->have ? p->seq - m->seq - 1 : p->seq;
+    m->lost += (double)(m->have ? p->seq - m->seq - 1 : p->seq); /* both >= 0: no overflow */
     deliver(m, p->seq, p->values[0], m->nv > 1 ? p->values[1] : 0.0, packet_link_delay(&m->link, p));
 }
 

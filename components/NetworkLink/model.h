@@ -13,7 +13,7 @@ typedef struct {
     long long seq;        /* the delivered packet's point */
     double value, energy; /* its wave and the peer's input energy */
     double delay;         /* its one-way delay */
-    long long received, lost, stale;
+    double received, lost, stale; /* counts (doubles: a peer's seq cannot overflow them) */
     long long k_heard;    /* the point at which the peer was last heard */
     double *ring;         /* lockstep: slots of (seq, wave, energy) for the window of points */
     long long slots;

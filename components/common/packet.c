@@ -349,13 +349,13 @@ static int first_due(const PacketLink *link) {
     return best;
 }
 
-/* wait until a datagram arrives or `wait` s have passed; 0 or -1 */
+/* wait until a datagram arrives or `wait` s (an hour at the most) have passed; 0 or -1 */
 static int wait_readable(PacketLink *link, double wait) {
     struct pollfd pfd;
     pfd.fd = link->fd;
     pfd.events = POLLIN;
     pfd.revents = 0;
-    if (poll(&pfd, 1, (int)ceil(wait * 1e3)) < 0 && errno != EINTR) {
+    if (poll(&pfd, 1, wait < 3600.0 ? (int)ceil(wait * 1e3) : 3600000) < 0 && errno != EINTR) {
         snprintf(link->error, sizeof link->error, "waiting for %s failed: %s", link->peer_name,
                  strerror(errno));
         return -1;
