@@ -9,6 +9,7 @@ that only turns a hang into a failure.
 """
 
 import math
+import re
 import socket
 import struct
 import threading
@@ -280,7 +281,7 @@ def test_a_malformed_datagram_stops_the_step_with_a_clear_error(link_fmu, change
         step_until(inst, lambda: False, "refused the datagram")
     errors = " ".join(inst.errors())
     assert words in errors and f"127.0.0.1:{peer.sock.getsockname()[1]}" in errors, errors
-    assert "fmi2DoStep at step" in errors
+    assert re.search(r"fmi2DoStep to point \d+ \(t = [0-9.e-]+ s\)", errors), errors
     inst.free()
     peer.close()
 

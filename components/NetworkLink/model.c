@@ -130,7 +130,7 @@ static TdpaPoint observe(const Component *c) {
 }
 
 int model_outputs(Component *c) {
-    double s, out, zero = 0.0;
+    double s, out;
     port_values(c, &s, &out);
     R(E_in) = R(E_out) = R(E_pc) = R(W) = 0.0;
     if (I(tdpa) != TDPA_NONE) {
@@ -141,8 +141,8 @@ int model_outputs(Component *c) {
         R(E_pc) = q.E_pc;
         R(W) = q.R - q.E_out;
     }
-    R(v_l) = c->m.end == TDPA_LEFT ? out : zero;
-    R(u_r) = c->m.end == TDPA_RIGHT ? out : zero;
+    R(v_l) = c->m.end == TDPA_LEFT ? out : 0.0;
+    R(u_r) = c->m.end == TDPA_RIGHT ? out : 0.0;
     R(delay) = c->m.have ? c->m.delay : 0.0;
     R(age) = c->m.have ? (double)(c->m.k - c->m.seq) : 0.0;
     R(received) = c->m.received;
@@ -211,12 +211,12 @@ static int receive_lockstep(Component *c, double t, long long want) {
         /* after the peer's BYE only what has already arrived can come */
         int rc = packet_link_poll(&m->link, m->link.bye ? 0.0 : m->link.last_rx + R(peer_timeout), &p);
         if (rc < 0) {
-            log_error(c, "fmi2DoStep at step %lld (t = %g s): %s", m->k, t, m->link.error);
+            log_error(c, "fmi2DoStep to point %lld (t = %g s): %s", m->k, t, m->link.error);
             return 1;
         }
         if (rc == 0 && m->link.bye) {
             log_error(c, "fmi2DoStep: the peer at %s stopped (BYE after its step %lld) before sending "
-                      "its step %lld, needed at step %lld (t = %g s); run both halves to the same stop "
+                      "its step %lld, needed at point %lld (t = %g s); run both halves to the same stop "
                       "time", m->link.peer_name, (long long)m->link.bye_seq, want, m->k, t);
             return 1;
         }
@@ -244,7 +244,7 @@ static int receive_realtime(Component *c, double t) {
         take_realtime(m, &p);
     }
     if (rc < 0) {
-        log_error(c, "fmi2DoStep at step %lld (t = %g s): %s", m->k, t, m->link.error);
+        log_error(c, "fmi2DoStep to point %lld (t = %g s): %s", m->k, t, m->link.error);
         return 1;
     }
     if (!m->link.bye && packet_clock() - m->link.last_rx > R(peer_timeout)) {
@@ -270,7 +270,7 @@ int model_step(Component *c, double t, double h) {
         sent[1] = q.E_in;
     }
     if (packet_link_send(&m->link, PACKET_DATA, m->k, sent, m->nv) != 0) {
-        log_error(c, "fmi2DoStep at step %lld (t = %g s): %s", m->k, t, m->link.error);
+        log_error(c, "fmi2DoStep to point %lld (t = %g s): %s", m->k, t, m->link.error);
         return 1;
     }
     m->h = h;
