@@ -21,7 +21,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
    :mod:`.compare` (designs and baselines side by side, ``telecosim compare``), :mod:`.showcase`
    (the demo's designs with their certificates and stability), :mod:`.verdict` (what the hand
    feels against the environment, for any config: ``telecosim demo [CONFIG]``), :mod:`.stability_map` (each
-   design's spectral radius over delay, rate and device mass, ``telecosim stability``).
+   design's spectral radius over delay, rate and device mass, ``telecosim stability``),
+   :mod:`.deploy` (a loop split over a network: ``telecosim split``, ``telecosim split-run``).
 5. **commands**: :mod:`.cli` (``telecosim``).
 """
 
@@ -34,6 +35,6 @@ LAYERS = (
     ("system", "checks_section", "plan", "master", "engine", "engines", "results", "simulate",
      "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "showcase",
-     "verdict", "stability_map"),
+     "verdict", "stability_map", "deploy"),
     ("cli", "__main__"),
 )

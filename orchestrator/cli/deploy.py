@@ -1,0 +1,55 @@
+"""The ``telecosim split`` and ``telecosim split-run`` commands (:mod:`orchestrator.deploy`)."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import click
+
+from .common import overrides_option, user_errors
+
+
+@click.command("split")
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("--at", "at", default="channel", show_default=True,
+              help="The channel instance to cut at (a DelayChannel or TdpaChannel).")
+@click.option("--out", "-o", "out", type=click.Path(file_okay=False), default=None,
+              help="Folder of operator.toml and patient.toml (default: out/<config name>/split).")
+@click.option("--mode", type=click.Choice(["lockstep", "realtime"]), default="lockstep",
+              show_default=True,
+              help="lockstep: each end waits for the packet of point k - N (T = N step); "
+                   "realtime: packets used as they arrive (run the halves with --realtime).")
+@click.option("--no-emulation", is_flag=True,
+              help="realtime: no emulated delay, jitter or loss at the receiving ends (the "
+                   "network's own only; for two machines).")
+@click.option("--operator-host", default="127.0.0.1", show_default=True,
+              help="The operator machine's address (where the patient half sends).")
+@click.option("--patient-host", default="127.0.0.1", show_default=True,
+              help="The patient machine's address (where the operator half sends).")
+@click.option("--operator-port", type=click.IntRange(1, 65535), default=5001, show_default=True,
+              help="The UDP port the operator half listens on.")
+@click.option("--patient-port", type=click.IntRange(1, 65535), default=5002, show_default=True,
+              help="The UDP port the patient half listens on.")
+@overrides_option()
+@click.option("--force", is_flag=True,
+              help="Replace operator.toml/patient.toml in OUT that telecosim did not write.")
+@user_errors
+def split(config, at, out, mode, no_emulation, operator_host, patient_host, operator_port,
+          patient_port, overrides, force):
+    """Write the two halves of the loop CONFIG, cut at its channel: operator.toml (human, HSI,
+    left scattering, the link's left end) and patient.toml (the link's right end, right
+    scattering, teleoperator, environment). docs/deploy.md."""
+    from ..deploy.split import Network, split as split_loop, write_halves
+    from ..simulate import load
+    from ..system import ConfigWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)
+        system = load(config, overrides)
+    network = Network(operator_host, patient_host, operator_port, patient_port)
+    halves = split_loop(system, at, mode=mode, network=network, emulate=not no_emulation)
+    out = Path(out) if out else Path("out") / Path(config).stem / "split"
+    paths = write_halves(halves, out, force=force, source=config)
+    click.echo(f"wrote {', '.join(p.name for p in paths)} to {out} (mode {mode}; run both with "
+               f"`telecosim split-run {out}`)")
