@@ -484,7 +484,11 @@ def test_every_shipped_config_carries_checks_that_validate():
         if is_study(doc):
             assert "checks" not in doc.data
             continue
-        checks = parse_checks(doc, system_from_document(doc))
+        system = system_from_document(doc)
+        if "deployed" in path.parts:  # a half of the split eye loop: no checks of its own
+            assert "checks" not in doc.data and "NetworkLink" in {c.builtin for c in system.components.values()}
+            continue
+        checks = parse_checks(doc, system)
         assert {"stable"} & {c.kind for c in checks}, f"{path} has no stable check"
         checked += 1
     assert checked  # (every system config of configs/ was read above)

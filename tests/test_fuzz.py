@@ -39,7 +39,8 @@ from orchestrator.system import load_system, system_from_document
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
-SYSTEMS = sorted(p for p in CONFIGS_DIR.rglob("*.toml") if "studies" not in p.parts)
+# (not configs/deployed: a half runs only with its peer, tests/test_deploy_*.py)
+SYSTEMS = sorted(p for p in CONFIGS_DIR.rglob("*.toml") if not {"studies", "deployed"} & set(p.parts))
 ANALYSIS = [CONFIGS_DIR / name for name in ("section5.toml", "eye_surgery.toml",
                                             "eye_transparency.toml", "msd.toml")]
 STUDIES = sorted((CONFIGS_DIR / "studies").glob("*.toml"))

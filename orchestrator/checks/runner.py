@@ -17,7 +17,9 @@ the same task function either way, so the results are the same.
 Folders are searched recursively for ``*.toml`` (hidden folders skipped). A study file is
 skipped (its points are not one system: its base config carries the checks); so is a TOML file
 that is no telecosim config at all (none of ``components``, ``simulation``, ``connections``,
-``checks``), when found in a folder. A config without ``[checks]`` is reported as skipped.
+``checks``), when found in a folder, and a half of a split loop (a config with a NetworkLink,
+``configs/deployed/``: validated, but it runs only with its peer). A config without ``[checks]``
+is reported as skipped.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from pathlib import Path
 from ..config import ConfigError, Document, load_document
 from ..paths import CONFIGS_DIR, resolve_config
 from ..checks_section import Check, point_document
+from ..deploy.split import LINK
 from .definition import is_study, parse_checks
 from .evaluate import Point, check_to_dict, evaluate
 
@@ -111,7 +114,7 @@ class ConfigReport:
     results: list = field(default_factory=list)
     error: str | None = None         # a config error: nothing was run
     skipped: str | None = None       # why no check was run (a study, no [checks], ...)
-    skipped_kind: str | None = None  # "study", "no checks", "not a config"
+    skipped_kind: str | None = None  # "study", "no checks", "not a config", "half"
     seconds: float = 0.0
     timestamp: str = ""
 
@@ -338,6 +341,10 @@ class _Runner:
             from .definition import _validated
 
             system = _validated(doc)
+            if any(c.builtin == LINK for c in system.components.values()):
+                report.skipped, report.skipped_kind = ("a half of a split loop: it runs with its "
+                                                       "peer (telecosim split-run)"), "half"
+                return report
             checks = parse_checks(doc, system)
             if self.update_golden:
                 from .golden import check_replaceable

@@ -29,6 +29,7 @@ COMMANDS = {
     "import-ssp": "ssp:import_ssp_command",
     "export-fmu": "fmu:export_fmu_command",
     "split": "deploy:split",
+    "split-run": "deploy:split_run",
 }
 
 

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import sys
 import warnings
 from pathlib import Path
 
 import click
 
-from .common import overrides_option, user_errors
+from .common import engine_option, overrides_option, user_errors
 
 
 @click.command("split")
@@ -53,3 +54,42 @@ def split(config, at, out, mode, no_emulation, operator_host, patient_host, oper
     paths = write_halves(halves, out, force=force, source=config)
     click.echo(f"wrote {', '.join(p.name for p in paths)} to {out} (mode {mode}; run both with "
                f"`telecosim split-run {out}`)")
+
+
+@click.command("split-run")
+@click.argument("directory", type=click.Path(file_okay=False, exists=True))
+@click.option("--out", "-o", "out", type=click.Path(file_okay=False), default=None,
+              help="Where the halves' results and the joined record go (default: the folder of "
+                   "the operator half's [output] dir).")
+@click.option("--realtime", is_flag=True, help="Run both halves with --realtime (needed by "
+                                               "halves split with --mode realtime).")
+@engine_option
+@overrides_option("simulation.stop=1.0")
+@click.option("--force", is_flag=True, help="Replace results files that telecosim did not write.")
+@user_errors
+def split_run(directory, out, realtime, engine, overrides, force):
+    """Run the two halves in DIRECTORY (operator.toml, patient.toml, as `telecosim split` wrote
+    them) on this machine, each an ordinary `telecosim run` in its own process, and join their
+    records by communication point: OUT/results.csv, results.parquet and summary.json (the
+    whole loop's signals, both ends' link statistics and channel energy); each half's own
+    results in OUT/operator and OUT/patient."""
+    from ..deploy.pair import run_pair
+
+    summary = run_pair(directory, out, realtime=realtime, engine=engine, force=force,
+                       overrides=overrides, log=lambda line: click.echo(line, err=True))
+    channel = summary["energy_J"].get("channel")
+    click.echo(f"{summary['rows']} points joined"
+               + (f"; channel energy E(T) = {channel['final']:.4g} J, min E(t) = {channel['min']:.4g} J"
+                  if channel and channel["final"] is not None else ""))
+    for side, half in summary["halves"].items():
+        link = half["link"]
+        delay = link.get("delay_mean")
+        click.echo(f"{side}: {half['status']}, {half['steps']} steps"
+                   + (f"; delay {delay * 1e3:.3f} ms mean, {link['delay_max'] * 1e3:.3f} ms max, "
+                      f"{link['lost']:g} lost, {link['stale']:g} stale" if delay is not None else ""))
+    for failure in summary["failed"]:
+        click.echo(f"error: the {failure['side']} half failed"
+                   + (f" at step {failure['step']}" if failure["step"] is not None else "")
+                   + f": {failure['error']}", err=True)
+    if summary["failed"]:
+        sys.exit(1)

@@ -53,6 +53,10 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False):
     from ..results import FILES
 
     refuse_foreign(out, FILES, force, config)
+    from ..deploy.pair import listening
+
+    if listening(system):  # a half of a split loop: say where it waits for its peer
+        click.echo(f"{config}: {listening(system)}", err=True)
     with warnings.catch_warnings():  # (plan-time warnings too: they are in the summary)
         warnings.simplefilter("ignore", ConfigWarning)
         result = simulate(system, engine=engine, raise_errors=False)
