@@ -53,7 +53,7 @@ def test_the_link_ends_carry_the_delays_the_ports_and_one_session():
     h = halves(overrides=["components.channel.T1=0.02", "components.channel.T2=0.005"])
     op, pa = (h[side].data["components"]["channel"] for side in SIDES)
     assert op["fmu"] == pa["fmu"] == "NetworkLink"
-    assert (op["end"], pa["end"]) == ("left", "right")
+    assert (op["end"], pa["end"]) == ("left", "right") and op["step"] == pa["step"] == 0.001
     # each end delays what it receives: the operator the backward path (T2 / h), the patient
     # the forward one (T1 / h)
     assert (op["delay_steps"], pa["delay_steps"]) == (5, 20)
@@ -92,7 +92,7 @@ def test_jitter_and_loss_are_the_realtime_emulation_and_refused_in_lockstep():
     op, pa = (h[side].data["components"]["channel"] for side in SIDES)
     assert (pa["emulate_delay"], pa["emulate_jitter"], pa["emulate_loss"]) == (0.01, 0.002, 0.0)
     assert (op["emulate_delay"], op["emulate_jitter"], op["emulate_loss"]) == (0.01, 0.0, 0.1)
-    assert op["emulate_seed"] == pa["emulate_seed"] == 7 and "delay_steps" not in op
+    assert op["seed"] == pa["seed"] == 7 and "delay_steps" not in op
     plain = halves(overrides=jittered, mode="realtime", emulate=False)["patient"].data
     assert not any(k.startswith("emulate") for k in plain["components"]["channel"])
 

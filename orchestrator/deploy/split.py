@@ -45,7 +45,7 @@ MODES = ("lockstep", "realtime")
 ENDS = {"operator": ("left", ("u_l", "v_l")), "patient": ("right", ("u_r", "v_r", "d"))}
 #: The link's outputs recorded in each half (for the joined record, docs/deploy.md)
 LINK_STATISTICS = ("delay", "age", "received", "lost", "stale", "offset", "rtt")
-TDPA_STATISTICS = ("E_in", "E_out", "E_pc")
+TDPA_STATISTICS = ("E_in", "E_out", "E_pc", "W")
 #: The channel's parameters of the direction each side receives: (delay, jitter, loss)
 RECEIVED = {"operator": ("T2", "jitter2", "loss2"), "patient": ("T1", "jitter1", "loss1")}
 #: The link's emulation parameters, in the order of RECEIVED
@@ -207,7 +207,7 @@ def _link(system: System, channel, side: str, mode: str, network: Network, emula
     """The link's table of ``side`` and a comment saying where its values come from."""
     end = ENDS[side][0]
     delay, jitter, loss = RECEIVED[side]
-    body = {"fmu": LINK, "end": end, "mode": mode, "session": session}
+    body = {"fmu": LINK, "end": end, "mode": mode, "step": system.step, "session": session}
     if channel.choice("d_kind") != "none":
         raise system.doc.error(f"d_kind = {channel.choice('d_kind')!r}: a network link has no "
                                "built-in disturbance.", f"{channel.key}.d_kind",
@@ -225,7 +225,7 @@ def _link(system: System, channel, side: str, mode: str, network: Network, emula
     elif emulate:
         body.update({key: float(channel.value(name))
                      for key, name in zip(EMULATION, RECEIVED[side])})
-        body["emulate_seed"] = int(channel.value("seed"))
+        body["seed"] = int(channel.value("seed"))
         why = f"the emulation from {delay}, {jitter}, {loss} and seed"
     else:
         why = "no emulation: the network's own delay"
