@@ -59,7 +59,9 @@ def test_the_link_ends_carry_the_delays_the_ports_and_one_session():
     assert (op["delay_steps"], pa["delay_steps"]) == (5, 20)
     assert op["session"] == pa["session"] and len(op["session"]) == 16
     assert (op["local_port"], op["peer_port"], pa["local_port"], pa["peer_port"]) == (5001, 5002, 5002, 5001)
-    assert pa["d"] == 0.0 and "d" not in op  # the channel's input d is the patient end's
+    # the channel's input d is the patient end's; the other end's inputs are set (to 0: the
+    # link ignores them), so that no half warns of an unconnected input
+    assert pa["d"] == 0.0 and (op["v_r"], op["d"], pa["u_l"]) == (0.0, 0.0, 0.0)
     other = halves(overrides=["components.channel.T1=0.02", "components.channel.T2=0.005",
                               "components.environment.k=1000"])
     assert other["operator"].data["components"]["channel"]["session"] != op["session"]

@@ -4,10 +4,12 @@
 in its own process (the patient half first), waits for each to say that it listens for its
 peer (:data:`READY`, the line ``telecosim run`` prints for a half: never a fixed sleep), waits
 for both to end, and joins their records by communication point (:func:`join`): the whole
-loop's signals, each end's link statistics and channel energy (prefixed ``operator:`` and
-``patient:``), and the channel's energy ``E:channel``, the sum of the two ends' shares (each
+loop's signals (the channel's among them: ``channel.v_l`` from the operator's link,
+``channel.u_r`` from the patient's), each end's link statistics and channel energy (prefixed
+``operator:`` and ``patient:``), and the channel's energy ``E:channel``, the sum of the two ends' shares (each
 half's ``E:channel`` is the power into its scattering block: the whole loop's
-``integral (f_m xdot_m - f_e xdot_s) dt`` split at the network). A side that fails keeps the
+``integral (f_m xdot_m - f_e xdot_s) dt`` split at the network), and with TDPA ``E:pc``, what
+both ends' controllers removed (the TdpaChannel's ``E_pc_l + E_pc_r``). A side that fails keeps the
 other's rows (its own columns are NaN where it has none), and the joint summary says which
 side failed, at which step and why.
 """
@@ -26,7 +28,7 @@ import numpy as np
 from ..config import ConfigError
 from ..outputs import record, refuse_foreign
 from ..results import FILES, summary_energy, write
-from .split import LINK, SIDES
+from .split import ENDS, LINK, SIDES
 
 #: What ``telecosim run`` prints (stderr) for a half before it connects (:func:`listening`)
 READY = "listens on UDP port"
@@ -241,8 +243,10 @@ def join(sides: dict) -> dict:
             raise ConfigError(f"the {name} half's communication points are not the other's.",
                               sides[name].config, "simulation", None,
                               "split again: both halves must have the same [simulation].")
+        ports = ENDS[name][1]
         for k, (signal, unit) in enumerate(zip(signals, signal_units)):
-            own = signal.split(".")[0] == sides[name].link
+            instance, _, variable = signal.partition(".")
+            own = instance == sides[name].link and variable not in ports  # its statistics
             names.append(f"{name}:{signal}" if own else signal)
             units.append(unit)
             columns.append(padded(data[:, k]))
@@ -251,6 +255,9 @@ def join(sides: dict) -> dict:
     shares = [energy.get(f"{name}:E:channel") for name in read]
     if all(share is not None for share in shares):
         energy["E:channel"] = shares[0] + shares[1]
+    removed = [f"{name}:{sides[name].link}.E_pc" for name in read]
+    if all(r in names for r in removed):  # TDPA at both ends: what their controllers removed
+        energy["E:pc"] = sum(columns[names.index(r)] for r in removed)
     data = np.column_stack(columns) if columns else np.zeros((rows, 0))
     return {"times": times, "names": names, "units": units, "data": data, "energy": energy,
             "summary": _summary(sides, times, names, data, energy)}
@@ -281,7 +288,8 @@ def _summary(sides: dict, times, names, data, energy) -> dict:
 
 def _link_figures(side: str, names: list, data) -> dict:
     """What one end's link measured: the delivered packets' one-way delay (mean, max), their
-    age in points (max), the counts at the end, the last offset and the smallest round trip."""
+    age in points (max), and at the end the counts, the offset and the round trip (the link's
+    estimate of the smallest round trip seen)."""
     def column(stat):
         name = next((n for n in names if n.startswith(f"{side}:") and n.endswith(f".{stat}")), None)
         if name is None:
@@ -290,7 +298,7 @@ def _link_figures(side: str, names: list, data) -> dict:
         return values[np.isfinite(values)]
 
     out = {}
-    for stat, reduce in (("delay", ("mean", "max")), ("age", ("max",)), ("rtt", ("min",)),
+    for stat, reduce in (("delay", ("mean", "max")), ("age", ("max",)), ("rtt", ("last",)),
                          ("offset", ("last",)), ("received", ("last",)), ("lost", ("last",)),
                          ("stale", ("last",))):
         values = column(stat)

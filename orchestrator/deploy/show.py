@@ -22,7 +22,7 @@ import numpy as np
 from ..paths import CONFIGS_DIR
 from ..simulate import load
 from .pair import run_pair
-from .split import split, write_halves
+from .split import Network, split, write_halves
 
 EYE = CONFIGS_DIR / "eye_surgery.toml"
 TDPA = CONFIGS_DIR / "variants" / "eye_tdpa_wave.toml"
@@ -44,7 +44,8 @@ def design_runs() -> dict:
 
 
 def show(out, *, seconds: float = 30.0, mode: str = "realtime", jitter: float = 0.002,
-         loss: float = 0.02, seed: int = 1, names=DESIGNS, log=None) -> dict:
+         loss: float = 0.02, seed: int = 1, names=DESIGNS, network: Network = Network(),
+         log=None) -> dict:
     """Run the designs ``names`` split over loopback; return ``{name: figures}``.
 
     Parameters
@@ -59,6 +60,10 @@ def show(out, *, seconds: float = 30.0, mode: str = "realtime", jitter: float = 
         Real time: the jitter (s) and loss probability emulated in each direction.
     seed : int
         The emulation's seed.
+    names : iterable of str
+        Which of :data:`DESIGNS` to run.
+    network : Network
+        The loopback ports of the two ends.
     """
     log = log or (lambda line: None)
     runs = design_runs()
@@ -74,7 +79,7 @@ def show(out, *, seconds: float = 30.0, mode: str = "realtime", jitter: float = 
             warnings.simplefilter("ignore")
             system = load(config, overrides)
         directory = Path(out) / name
-        write_halves(split(system, mode=mode), directory / "split", force=True)
+        write_halves(split(system, mode=mode, network=network), directory / "split", force=True)
         log(f"{name}: {label}")
         summary = run_pair(directory / "split", directory, realtime=mode == "realtime",
                            force=True, log=log)

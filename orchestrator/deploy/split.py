@@ -234,8 +234,13 @@ def _link(system: System, channel, side: str, mode: str, network: Network, emula
         body["tdpa"] = channel.choice("lanes")
         body["b"] = float(channel.value("b"))
         why += ", tdpa = its lanes, b its b"
-    if side == "patient" and "d" in channel.values:
-        body["d"] = channel.values["d"]
+    unused = [port for port in ("u_l", "v_r", "d") if port not in ENDS[side][1]]
+    for port in ("u_l", "v_r", "d"):  # inputs: this end's as the channel's, the other's 0
+        if port in unused:
+            body[port] = 0.0
+        elif port in channel.values:
+            body[port] = channel.values[port]
+    why += f"; {', '.join(unused)}: the other end's, unused"
     return body, f"the link's {end} end in place of the {channel.fmu}: {why}"
 
 

@@ -1,0 +1,100 @@
+"""The loop split over loopback in lock-step is the whole loop (issue 18 item 2): the eye loop
+cut at its channel, both halves run against each other by `split-run` with N = T / h steps
+each way, against `telecosim run`'s record of the whole loop with its DelayChannel (and its
+TdpaChannel) of T = N h; and the show's path (orchestrator.deploy.show) for 0.3 s.
+
+Not bit for bit, to the loop tolerance (docs/deploy.md, "Lock-step is the whole loop"): the
+whole loop's plan solves both sides in one algebraic loop (the channel declares u_r depends on
+u_l, so the scattering blocks, the channel, the teleoperator and the environment are one
+strongly connected component, Newton on the tears channel.u_r and teleoperator.xdot_s), the
+split halves solve only the patient side's (teleoperator.xdot_s alone; the operator half has
+none). Newton accepts a point when its residual is within simulation.loop_tolerance (1e-10,
+relative to 1 + |x|), so the two plans' values agree to that, not to the last bit (measured:
+3e-15)."""
+
+import socket
+import warnings
+
+import numpy as np
+import pytest
+
+from orchestrator.deploy.pair import run_pair
+from orchestrator.deploy.show import show
+from orchestrator.deploy.split import Network, split, write_halves
+from orchestrator.paths import CONFIGS_DIR
+from orchestrator.simulate import load, simulate
+
+pytestmark = pytest.mark.slow  # two processes of seconds each per run
+
+SHORT = ["simulation.stop=0.3"]
+
+
+def free_ports() -> Network:
+    """Two UDP ports free now (another session's tests may hold 5001/5002)."""
+    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    for s in sockets:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in sockets]
+    for s in sockets:
+        s.close()
+    return Network(operator_port=ports[0], patient_port=ports[1])
+
+
+def split_run(config, overrides, tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        system = load(config, overrides)
+    write_halves(split(system, network=free_ports()), tmp_path / "split")
+    summary = run_pair(tmp_path / "split", tmp_path / "out")
+    from orchestrator.results import read
+
+    return summary, read(tmp_path / "out")
+
+
+def whole(config, overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(config, overrides)
+
+
+#: the TdpaChannel's outputs and the links' that are the same energies
+ENDS = {"channel.E_pc_l": "operator:channel.E_pc", "channel.E_pc_r": "patient:channel.E_pc"}
+
+
+def worst(result, joined) -> float:
+    """max over the whole loop's signals and energies of |whole - split| / (1 + |whole|)."""
+    out = 0.0
+    for name in result.names + list(result.energy):
+        a, b = result[name], joined[ENDS.get(name, name)].to_numpy()
+        out = max(out, float(np.max(np.abs(a - b) / (1.0 + np.abs(a)))))
+    return out
+
+
+@pytest.mark.parametrize("config", ["eye_surgery.toml", "variants/eye_tdpa_wave.toml"])
+def test_the_split_loop_in_lockstep_is_the_whole_loop(config, tmp_path):
+    path = CONFIGS_DIR / config
+    summary, joined = split_run(path, SHORT, tmp_path)
+    assert summary["status"] == "ok" and summary["rows"] == 301, summary["failed"]
+    result = whole(path, SHORT)
+    tolerance = result.system.loop_tolerance
+    np.testing.assert_array_equal(joined["time"].to_numpy(), result.times)
+    assert worst(result, joined) <= tolerance
+    # the channel energy of the two ends is the whole channel's
+    np.testing.assert_allclose(joined["E:channel"], result["E:channel"], rtol=0, atol=tolerance)
+    # the test tells a step apart: the whole loop one step slower forward is far off
+    slower = whole(path, SHORT + ["components.channel.T1=0.011"])
+    assert worst(slower, joined) > 1e3 * tolerance
+
+
+def test_the_show_runs_the_three_designs_split_in_lockstep(tmp_path):
+    figures = show(tmp_path, seconds=0.3, mode="lockstep", network=free_ports())
+    assert set(figures) == {"eq4", "certified", "tdpa"}
+    for name, f in figures.items():
+        assert f["status"] == "ok" and f["points"] == 301, (name, f["failed"])
+        assert np.isfinite(f["peak_force_N"]) and f["peak_force_N"] > 0
+        for side, link in f["link"].items():
+            # one clock on one machine: NTP's offset error is at most half the round trip
+            assert 0 < link["rtt"] < 0.1 and abs(link["offset"]) <= link["rtt"] / 2 + 1e-9, (name, side)
+            assert link["lost"] == 0 and link["stale"] == 0 and link["delay_mean"] >= 0
+    # TDPA keeps the channel passive (to the rounding of summary.json's passive test)
+    assert figures["tdpa"]["channel_passive"] and figures["tdpa"]["channel_min_J"] >= -1e-9
