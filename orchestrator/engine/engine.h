@@ -17,14 +17,22 @@
 #define ENGINE_API __attribute__((visibility("default")))
 #endif
 
-enum { OP_GET = 0, OP_SET = 1, OP_LOOP = 2 };
+/* The codes shared with Python are named on both sides: orchestrator/engine/__init__.py mirrors
+ * each enum below as an IntEnum (OpKind, Code, Function; tests/test_engine.py parses this file). */
 
-enum {
+/* EngineOp.kind */
+enum EngineOpKind { OP_GET = 0, OP_SET = 1, OP_LOOP = 2 };
+
+/* EngineError.function: the FMI function that failed */
+enum EngineFunction { FN_GET_REAL = 0, FN_SET_REAL = 1, FN_DO_STEP = 2 };
+
+enum EngineCode {
     ENGINE_OK = 0,        /* the run reached the requested point */
     ENGINE_FMU_ERROR = 1, /* an FMI call returned a status other than fmi2OK and fmi2Warning */
     ENGINE_NO_CONVERGENCE = 2, /* Newton reached max_iterations with the residual above tolerance */
     ENGINE_SINGULAR = 3,    /* a zero pivot in the loop Jacobian's LU factorisation */
-    ENGINE_SIGNAL = 4       /* a value read or about to be set failed fabs(v) <= bound */
+    ENGINE_SIGNAL = 4,      /* a value read or about to be set failed fabs(v) <= bound */
+    ENGINE_LATE = 5         /* a paced point started more than max_lateness after its deadline */
 };
 
 /* One FMU instance: its component handle and the three functions the loop calls. */
@@ -76,7 +84,7 @@ typedef struct {
 typedef struct {
     int64_t code, instance, loop, status, iterations;
     double time, residual;
-    int64_t function; /* 0 fmi2GetReal, 1 fmi2SetReal, 2 fmi2DoStep */
+    int64_t function; /* FN_GET_REAL, FN_SET_REAL or FN_DO_STEP */
     int64_t step;     /* the communication point k */
     int64_t op;       /* Get/Set failures: index of the op in EnginePlan.ops */
     int64_t position; /* ENGINE_SIGNAL: index of the value in the op; value: the value */
@@ -87,6 +95,17 @@ typedef struct {
 typedef struct {
     int64_t newton_iterations, jacobians, max_iterations_per_point;
 } EngineLoopStats;
+
+/* Real-time pacing of engine_advance (engine_pace). Point k's deadline is t0 + k * step / speed
+ * on CLOCK_MONOTONIC, t0 the start of the first paced point; its lateness is the wall time its
+ * work starts at minus its deadline (>= 0). */
+typedef struct {
+    double speed;        /* simulated seconds per wall-clock second, > 0 */
+    double max_lateness; /* s: a later point stops the run with ENGINE_LATE; INFINITY: no bound */
+    double *lateness;    /* n_steps + 1 entries: point k's lateness, s (untouched: not reached) */
+    uint8_t *overrun;    /* n_steps + 1 entries: 1 when point k's deadline had passed before the
+                            engine came to wait for it (the previous point's work overran) */
+} EnginePacing;
 
 /* The run state of one plan (engine.c); all of it lives in this object: no globals. */
 typedef struct Engine Engine;
@@ -111,9 +130,20 @@ ENGINE_API int64_t engine_step(Engine *e, int64_t k);
 /* Compute communication points next .. until-1: each point (engine_point), its record row
  * (record[k * n_record + j]), then, unless it is the last point n_steps, every FMU's step
  * (engine_step). Returns ENGINE_OK or the error code; the number of completed rows is
- * engine_rows. */
+ * engine_rows. Paced (engine_pace), each point first waits for its deadline, and a signal
+ * during the wait returns ENGINE_OK early, with fewer rows. */
 ENGINE_API int64_t engine_advance(Engine *e, int64_t until, double *record);
 ENGINE_API int64_t engine_rows(const Engine *e);
+
+/* Pace the following engine_advance calls to the wall clock (pacing is copied; its arrays must
+ * live as long as the run): each point waits for its deadline (clock_nanosleep, TIMER_ABSTIME:
+ * absolute deadlines, no drift), its lateness and overrun are recorded, and a lateness above
+ * max_lateness stops the run with ENGINE_LATE at that point (error.value: the lateness). A
+ * signal that interrupts the wait returns from engine_advance with ENGINE_OK before that point
+ * (the caller sees it). Returns ENGINE_OK, or -1 for a speed that is not finite and > 0, a
+ * max_lateness that is NaN or < 0, or a NULL array. The system FMU does not pace (its importer
+ * owns time). */
+ENGINE_API int64_t engine_pace(Engine *e, const EnginePacing *pacing);
 ENGINE_API void engine_error(const Engine *e, EngineError *out);
 
 #endif
