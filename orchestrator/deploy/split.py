@@ -270,12 +270,11 @@ def _half(system: System, channel, side: str, sides: dict, mode: str, network: N
     if substeps:
         simulation["substeps"] = substeps
     link, why = _link(system, channel, side, mode, network, emulate, session)
-    components = {}
-    for name in data["components"]:
-        if name in mine:
-            components[name] = dict(data["components"][name])
-        elif name == channel.name:
-            components[name] = link
+    # the link last: instances are set up in config order, so each half connects to its peer
+    # (fmi2ExitInitializationMode of the link) when all else is ready and steps right after,
+    # and the two halves' points start together (in real time, to the processes' wake-up)
+    components = {name: dict(data["components"][name]) for name in data["components"] if name in mine}
+    components[channel.name] = link
     out = {"connections": connections, "simulation": simulation, "components": components,
            "record": {"signals": _record(system, channel, side, mine, connections)}}
     stem = Path(system.doc.path).stem if system.doc.path else "config"
