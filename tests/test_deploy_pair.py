@@ -52,10 +52,11 @@ def test_the_records_join_by_point_with_the_channel_energy_of_both_ends(tmp_path
     # the channel energy: the sum of the two ends' shares (trapezoid of the summed power)
     np.testing.assert_allclose(joint["energy"]["E:channel"], integrate(t, 2.0 * f_m - f_e),
                                rtol=1e-12, atol=1e-15)
-    np.testing.assert_array_equal(joint["energy"]["operator:E:channel"], E_op)
-    np.testing.assert_array_equal(joint["energy"]["patient:E:channel"], E_pa)
+    np.testing.assert_array_equal(joint["energy"]["E:operator:channel"], E_op)
+    np.testing.assert_array_equal(joint["energy"]["E:patient:channel"], E_pa)
     s = joint["summary"]
     assert s["status"] == "ok" and not s["failed"] and s["rows"] == 6
+    assert set(s["energy_J"]) == {"operator:channel", "patient:channel", "channel"}
     assert s["halves"]["operator"]["link"]["delay_mean"] == pytest.approx(0.01, rel=1e-12)
     assert s["halves"]["operator"]["link"]["lost"] == 5.0
     assert s["halves"]["patient"]["link"]["delay_max"] == pytest.approx(0.012, rel=1e-12)

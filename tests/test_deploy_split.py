@@ -50,21 +50,31 @@ def test_the_halves_partition_the_loop_and_keep_every_connection():
 
 
 def test_the_link_ends_carry_the_delays_the_ports_and_one_session():
-    h = halves(overrides=["components.channel.T1=0.02", "components.channel.T2=0.005"])
+    h = halves(overrides=["components.channel.T1=0.02", "components.channel.T2=0.02"])
     op, pa = (h[side].data["components"]["channel"] for side in SIDES)
     assert op["fmu"] == pa["fmu"] == "NetworkLink"
     assert (op["end"], pa["end"]) == ("left", "right") and op["step"] == pa["step"] == 0.001
-    # each end delays what it receives: the operator the backward path (T2 / h), the patient
-    # the forward one (T1 / h)
-    assert (op["delay_steps"], pa["delay_steps"]) == (5, 20)
+    assert (op["delay_steps"], pa["delay_steps"]) == (20, 20)  # N = T / h
     assert op["session"] == pa["session"] and len(op["session"]) == 16
     assert (op["local_port"], op["peer_port"], pa["local_port"], pa["peer_port"]) == (5001, 5002, 5002, 5001)
     # the channel's input d is the patient end's; the other end's inputs are set (to 0: the
     # link ignores them), so that no half warns of an unconnected input
     assert pa["d"] == 0.0 and (op["v_r"], op["d"], pa["u_l"]) == (0.0, 0.0, 0.0)
-    other = halves(overrides=["components.channel.T1=0.02", "components.channel.T2=0.005",
+    other = halves(overrides=["components.channel.T1=0.02", "components.channel.T2=0.02",
                               "components.environment.k=1000"])
     assert other["operator"].data["components"]["channel"]["session"] != op["session"]
+
+
+def test_delays_that_differ_are_refused_in_lockstep_and_emulated_per_direction_in_realtime():
+    asymmetric = ["components.channel.T1=0.02", "components.channel.T2=0.005"]
+    with pytest.raises(ConfigError) as error:
+        halves(overrides=asymmetric)
+    assert error.value.key == "components.channel.T2" and "--mode realtime" in error.value.fix
+    h = halves(overrides=asymmetric, mode="realtime")
+    # each end delays what it receives: the operator the backward path (T2), the patient the
+    # forward one (T1)
+    assert h["operator"].data["components"]["channel"]["emulate_delay"] == 0.005
+    assert h["patient"].data["components"]["channel"]["emulate_delay"] == 0.02
 
 
 def test_hosts_and_ports_of_two_machines():

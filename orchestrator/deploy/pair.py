@@ -5,8 +5,9 @@ in its own process (the patient half first), waits for each to say that it liste
 peer (:data:`READY`, the line ``telecosim run`` prints for a half: never a fixed sleep), waits
 for both to end, and joins their records by communication point (:func:`join`): the whole
 loop's signals (the channel's among them: ``channel.v_l`` from the operator's link,
-``channel.u_r`` from the patient's), each end's link statistics and channel energy (prefixed
-``operator:`` and ``patient:``), and the channel's energy ``E:channel``, the sum of the two ends' shares (each
+``channel.u_r`` from the patient's), each end's link statistics (``operator:channel.delay``,
+...) and channel energy (``E:operator:channel``, ``E:patient:channel``), and the channel's
+energy ``E:channel``, the sum of the two ends' shares (each
 half's ``E:channel`` is the power into its scattering block: the whole loop's
 ``integral (f_m xdot_m - f_e xdot_s) dt`` split at the network), and with TDPA ``E:pc``, what
 both ends' controllers removed (the TdpaChannel's ``E_pc_l + E_pc_r``). A side that fails keeps the
@@ -251,8 +252,8 @@ def join(sides: dict) -> dict:
             units.append(unit)
             columns.append(padded(data[:, k]))
         for key, values in energies.items():
-            energy[f"{name}:{key}" if key == "E:channel" else key] = padded(values)
-    shares = [energy.get(f"{name}:E:channel") for name in read]
+            energy[f"E:{name}:channel" if key == "E:channel" else key] = padded(values)
+    shares = [energy.get(f"E:{name}:channel") for name in read]
     if all(share is not None for share in shares):
         energy["E:channel"] = shares[0] + shares[1]
     removed = [f"{name}:{sides[name].link}.E_pc" for name in read]
