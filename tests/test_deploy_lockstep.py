@@ -98,3 +98,34 @@ def test_the_show_runs_the_three_designs_split_in_lockstep(tmp_path):
             assert link["lost"] == 0 and link["stale"] == 0 and link["delay_mean"] >= 0
     # TDPA keeps the channel passive (to the rounding of summary.json's passive test)
     assert figures["tdpa"]["channel_passive"] and figures["tdpa"]["channel_min_J"] >= -1e-9
+
+
+def test_a_half_that_cannot_start_is_named_and_nothing_is_lost(tmp_path):
+    """The patient's port is taken: it fails at once, naming the port; the operator, whose peer
+    never answers, fails after its connect_timeout; split-run exits 1 naming both, and writes
+    the joint summary."""
+    import json
+
+    from click.testing import CliRunner
+
+    from orchestrator.cli import main
+
+    network = free_ports()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        system = load(CONFIGS_DIR / "eye_surgery.toml", SHORT)
+    write_halves(split(system, network=network), tmp_path / "split")
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("0.0.0.0", network.patient_port))
+    try:
+        result = CliRunner().invoke(main, ["split-run", str(tmp_path / "split"), "--out",
+                                           str(tmp_path / "out"), "--set",
+                                           "components.channel.connect_timeout=1"])
+    finally:
+        taken.close()
+    assert result.exit_code == 1, result.output
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    failed = {f["side"]: f["error"] for f in summary["failed"]}
+    assert str(network.patient_port) in failed["patient"] and "in use" in failed["patient"]
+    assert "no peer" in failed["operator"]
+    assert "error: the patient half failed" in result.output

@@ -158,3 +158,16 @@ def test_the_shipped_halves_are_what_split_writes(tmp_path):
     written = write_halves(halves(), tmp_path)
     for path in written:
         assert (CONFIGS_DIR / "deployed" / path.name).read_text() == path.read_text(), path.name
+
+
+def test_check_validates_the_halves_and_skips_them(tmp_path):
+    from orchestrator.checks.runner import run_checks
+
+    report = run_checks([CONFIGS_DIR / "deployed"], out=tmp_path)
+    assert [(c.path.name, c.skipped_kind, c.error) for c in report.configs] == \
+        [("operator.toml", "half", None), ("patient.toml", "half", None)]
+    broken = tmp_path / "operator.toml"  # a half that does not validate is an error, not a skip
+    broken.write_text((CONFIGS_DIR / "deployed" / "operator.toml").read_text()
+                      .replace('end = "left"', 'end = "middle"'))
+    (config,) = run_checks([broken], out=tmp_path / "out").configs
+    assert config.skipped is None and "components.channel.end" in config.error
