@@ -105,6 +105,8 @@ class Side:
         """Why the half failed (None when it ran to its end)."""
         if self.returncode == 0:
             return None
+        if self.process is None:
+            return "not started: the patient half did not say it listens (see its error)"
         if self.summary is not None and self.summary.get("error"):
             return self.summary["error"]
         errors = [line for line in self.lines if line.startswith("error: ")]
@@ -180,7 +182,10 @@ def run_pair(directory, out=None, *, realtime: bool = False, engine: str = "auto
     configs = {side: directory / f"{side}.toml" for side in SIDES}
     systems = {side: load(path, overrides) for side, path in configs.items()}
     check_pair(systems)
-    out = Path(out) if out else Path(systems["operator"].output_dir or "out/split").parent
+    if out is None:
+        own = systems["operator"].output_dir
+        out = own.parent if own else Path("out") / directory.resolve().name
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     refuse_foreign(out, FILES, force, directory)
     for system in systems.values():  # before either starts: neither waits for the other's build
