@@ -105,7 +105,7 @@ class Side:
         """Why the half failed (None when it ran to its end)."""
         if self.returncode == 0:
             return None
-        if self.process is None:
+        if self.process is None and self.returncode is None:
             return "not started: the patient half did not say it listens (see its error)"
         if self.summary is not None and self.summary.get("error"):
             return self.summary["error"]
