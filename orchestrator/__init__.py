@@ -23,7 +23,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
    (a config's design of ``M`` analysed and optimised, ``telecosim analyze``/``optimize``), :mod:`.showcase`
    (the demo's designs with their certificates and stability), :mod:`.verdict` (what the hand
    feels against the environment, for any config: ``telecosim demo [CONFIG]``), :mod:`.stability_map` (each
-   design's spectral radius over delay, rate and device mass, ``telecosim stability``).
+   design's spectral radius over delay, rate and device mass, ``telecosim stability``),
+   :mod:`.deploy` (a loop split over a network: ``telecosim split``, ``telecosim split-run``).
 5. **commands**: :mod:`.cli` (``telecosim``).
 """
 
@@ -36,6 +37,6 @@ LAYERS = (
     ("system", "checks_section", "plan", "master", "engine", "master_choice", "results", "simulate",
      "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "design",
-     "showcase", "verdict", "stability_map"),
+     "showcase", "verdict", "stability_map", "deploy"),
     ("cli", "__main__"),
 )
