@@ -5,7 +5,7 @@ side's columns NaN where it has no rows and the joint summary naming it."""
 import numpy as np
 import pytest
 
-from orchestrator.deploy.pair import Side, join
+from orchestrator.deploy.pair import Joint, Side, join
 from orchestrator.results import integrate, write
 
 H = 0.001
@@ -20,8 +20,8 @@ def half(directory, rows, signals, link_stats, share_power, failure=None):
     energy = {"E:channel": integrate(times, share_power)}
     summary = {"status": "failed" if failure else "ok", "steps": rows - 1,
                "error": failure["message"] if failure else None, "failure": failure}
-    write(directory, times, names, ["N"] * len(signals) + ["s"] * len(link_stats), data, energy,
-          summary, plots=False)
+    write(directory, Joint(times, names, ["N"] * len(signals) + ["s"] * len(link_stats), data,
+                           energy, summary), plots=False)
     return energy["E:channel"]
 
 
@@ -43,18 +43,18 @@ def test_the_records_join_by_point_with_the_channel_energy_of_both_ends(tmp_path
                 {"delay": np.full(6, 0.012), "lost": np.zeros(6)}, -f_e)
     joint = join({"operator": side("operator", tmp_path / "operator", 0),
                   "patient": side("patient", tmp_path / "patient", 0)})
-    names = joint["names"]
+    names = joint.names
     assert names == ["scattering_l.f_m", "channel.v_l", "operator:channel.delay",
                      "operator:channel.lost", "environment.f_e", "channel.u_r",
                      "patient:channel.delay", "patient:channel.lost"]
-    np.testing.assert_array_equal(joint["data"][:, 0], f_m)  # the rows, unchanged
-    np.testing.assert_array_equal(joint["data"][:, 4], f_e)
+    np.testing.assert_array_equal(joint.data[:, 0], f_m)  # the rows, unchanged
+    np.testing.assert_array_equal(joint.data[:, 4], f_e)
     # the channel energy: the sum of the two ends' shares (trapezoid of the summed power)
-    np.testing.assert_allclose(joint["energy"]["E:channel"], integrate(t, 2.0 * f_m - f_e),
+    np.testing.assert_allclose(joint.energy["E:channel"], integrate(t, 2.0 * f_m - f_e),
                                rtol=1e-12, atol=1e-15)
-    np.testing.assert_array_equal(joint["energy"]["E:operator:channel"], E_op)
-    np.testing.assert_array_equal(joint["energy"]["E:patient:channel"], E_pa)
-    s = joint["summary"]
+    np.testing.assert_array_equal(joint.energy["E:operator:channel"], E_op)
+    np.testing.assert_array_equal(joint.energy["E:patient:channel"], E_pa)
+    s = joint.summary
     assert s["status"] == "ok" and not s["failed"] and s["rows"] == 6
     assert set(s["energy_J"]) == {"operator:channel", "patient:channel", "channel"}
     assert s["halves"]["operator"]["link"]["delay_mean"] == pytest.approx(0.01, rel=1e-12)
@@ -70,12 +70,12 @@ def test_a_failed_side_keeps_the_others_rows_and_is_named(tmp_path):
          failure)
     joint = join({"operator": side("operator", tmp_path / "operator", 0),
                   "patient": side("patient", tmp_path / "patient", 1)})
-    data, names = joint["data"], joint["names"]
+    data, names = joint.data, joint.names
     np.testing.assert_array_equal(data[:, names.index("scattering_l.f_m")], t)  # all 8 kept
     patient = data[:, names.index("environment.f_e")]
     np.testing.assert_array_equal(patient[:3], t[:3])
     assert np.isnan(patient[3:]).all()
-    s = joint["summary"]
+    s = joint.summary
     assert s["status"] == "failed" and s["rows"] == 8
     assert s["failed"] == [{"side": "patient", "step": 3, "time": 0.003, "error": "no packet from the peer"}]
     assert s["halves"]["operator"]["status"] == "ok"

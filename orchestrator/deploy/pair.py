@@ -212,9 +212,8 @@ def run_pair(directory, out=None, *, realtime: bool = False, engine: str = "auto
         for side in sides.values():
             side.stop()
     joint = join(sides)
-    record(out, write(out, joint["times"], joint["names"], joint["units"], joint["data"],
-                      joint["energy"], joint["summary"], plots=False))
-    return joint["summary"]
+    record(out, write(out, joint, plots=False))
+    return joint.summary
 
 
 def _read_side(side: Side):
@@ -232,7 +231,21 @@ def _read_side(side: Side):
             frame[names].to_numpy(dtype=float).reshape(len(frame), len(names)), energies)
 
 
-def join(sides: dict) -> dict:
+@dataclass(frozen=True)
+class Joint:
+    """The two halves' records joined by communication point: what
+    :func:`orchestrator.results.write` writes (``times``, ``names``, ``units``, ``data``,
+    ``energy``, ``summary``)."""
+
+    times: np.ndarray
+    names: list
+    units: list
+    data: np.ndarray
+    energy: dict
+    summary: dict
+
+
+def join(sides: dict) -> Joint:
     """The two halves' records joined by communication point (module docstring)."""
     read = {name: _read_side(side) for name, side in sides.items()}
     rows = max(len(r[0]) for r in read.values())
@@ -265,8 +278,7 @@ def join(sides: dict) -> dict:
     if all(r in names for r in removed):  # TDPA at both ends: what their controllers removed
         energy["E:pc"] = sum(columns[names.index(r)] for r in removed)
     data = np.column_stack(columns) if columns else np.zeros((rows, 0))
-    return {"times": times, "names": names, "units": units, "data": data, "energy": energy,
-            "summary": _summary(sides, times, names, data, energy)}
+    return Joint(times, names, units, data, energy, _summary(sides, times, names, data, energy))
 
 
 def _summary(sides: dict, times, names, data, energy) -> dict:
