@@ -34,7 +34,7 @@ from orchestrator.case import analysis_case
 from orchestrator.config import load_document
 from orchestrator.optimize import design_overrides, design_values
 from orchestrator.stability_map import point, variant
-from orchestrator.system import system_from_document
+from orchestrator.system import load_system
 
 
 def timed(func, repeat: int) -> float:
@@ -55,7 +55,7 @@ def main() -> None:
     doc = load_document("configs/eye_surgery.toml", ['components.hsi.scheme="zoh"'])
     case, _, _ = analysis_case(doc)
     best = case.family_optimum()
-    system = system_from_document(doc.with_overrides(design_overrides(design_values(best.B, best.theta))))
+    system = load_system(doc, design_overrides(design_values(best.B, best.theta)))
     M = rotation(best.theta) @ best.B
     with threadpool_limits(1):
         cut = sides(system)

@@ -37,7 +37,6 @@ import json  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
-import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -50,7 +49,7 @@ from orchestrator.config import load_document  # noqa: E402
 from orchestrator.engine import build_engine, run_plan  # noqa: E402
 from orchestrator.master import run as python_run  # noqa: E402
 from orchestrator.plan import make_plan  # noqa: E402
-from orchestrator.system import ConfigWarning, system_from_document  # noqa: E402
+from orchestrator.system import load_system  # noqa: E402
 from orchestrator.paths import CONFIGS_DIR  # noqa: E402
 
 
@@ -61,9 +60,7 @@ def plan_of(config: Path, overrides=(), single_rate: bool = False):
     doc.data.pop("record", None)
     if single_rate:
         doc.data.get("simulation", {}).pop("substeps", None)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        return make_plan(system_from_document(doc))
+    return make_plan(load_system(doc))
 
 
 def one_pass(plan):

@@ -12,7 +12,6 @@ validates them for every command). Every mistake is a
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +24,7 @@ from .analysis.operator import operator_admittance
 from .analysis.scattering import supply_matrix, wave_variables
 from .config import Document
 from .optimize import certified_optimum, family_optimum, wave_optimum
-from .system import System, grid_settings, optimize_settings, system_from_document
+from .system import System, grid_settings, load_system, optimize_settings
 
 @dataclass(frozen=True)
 class Case:
@@ -67,13 +66,6 @@ class Case:
         """Standard wave variables with the ``J``-optimal ``b`` over ``[grid]``
         (:func:`orchestrator.optimize.wave_optimum`)."""
         return wave_optimum(self.env, self.T, self.grid)
-
-
-def _validated(doc: Document) -> System:
-    """The config validated as ``telecosim run`` does (its warnings are the run's business)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)
 
 
 def _parameters(doc: Document, system: System, name: str, fmu=None) -> dict:
@@ -124,9 +116,12 @@ def _environment(doc: Document, system: System) -> Environment:
     return through_teleoperator(env, *(float(slave[k]) for k in ("m_s", "b_s", "Kp", "Kd")))
 
 
-def load_case(doc: Document) -> Case:
-    """The whole analysis case of a system config (validated as ``telecosim run`` does)."""
-    system = _validated(doc)
+def load_case(config) -> Case:
+    """The whole analysis case of a system config: a :class:`~orchestrator.config.Document`
+    (validated as ``telecosim run`` does) or a :class:`~orchestrator.system.System` (validated
+    already: its document is not validated again)."""
+    system = load_system(config)
+    doc = system.doc
     grid, optimize = grid_settings(doc), optimize_settings(doc)  # their limits, before any work
     env = _environment(doc, system)
     # a TdpaChannel at a constant delay is the DelayChannel with idle controllers
@@ -160,17 +155,18 @@ def load_case(doc: Document) -> Case:
                 left=operator_admittance(human, hsi), grid=grid, optimize=optimize)
 
 
-
-def analysis_case(doc: Document) -> tuple:
+def analysis_case(config) -> tuple:
     """The analysis case of a config (:func:`load_case`), the environment's supply matrix
     ``P_e`` (IF-OFP indices by sweep) and the cost of ``[grid]`` prepared
     (:func:`orchestrator.analysis.cost.prepare`): what applying and costing designs needs. A grid
-    point on a pole of ``Z_e`` is a :class:`~orchestrator.config.ConfigError` at ``[grid]``."""
-    case = load_case(doc)
+    point on a pole of ``Z_e`` is a :class:`~orchestrator.config.ConfigError` at ``[grid]``;
+    ``config`` as :func:`load_case` takes it."""
+    system = load_system(config)
+    case = load_case(system)
     indices = family_indices(case.env.polys)
     try:
         prepared = prepare(case.env, case.grid, case.T)
     except GridError as exc:
-        raise doc.error(f"{exc}.", "grid", "use kind = \"log\" or an even n on a symmetric "
-                        "linear grid (w = 0 is a pole).") from None
+        raise system.doc.error(f"{exc}.", "grid", "use kind = \"log\" or an even n on a "
+                               "symmetric linear grid (w = 0 is a pole).") from None
     return case, supply_matrix(indices.delta, indices.eps), prepared

@@ -1,6 +1,6 @@
 """The ``[checks]`` section of a system config: named assertions, read and validated in one place.
 
-:func:`orchestrator.system.system_from_document` reads it (:func:`read_checks`), so that every
+:func:`orchestrator.system.load_system` reads it (:func:`read_checks`), so that every
 command that loads a config (``run``, ``analyze``, ``export-ssp``, ...) refuses a mistake in it
 with the error ``telecosim check`` gives; :func:`orchestrator.checks.parse_checks` adds what
 only ``check`` needs (every point of every ``over`` axis, the analysis case).
@@ -24,7 +24,7 @@ must hold at every value). A misspelt kind, key, signal, energy or path, a value
 type and an assignment the config refuses are :class:`~orchestrator.config.ConfigError` naming
 the file, line and key, raised before anything runs.
 
-Without a system (``system=None``, as :func:`orchestrator.system.system_from_document` reads
+Without a system (``system=None``, as :func:`orchestrator.system.load_system` reads
 it) the section is checked as written: names, kinds, keys, and each value's type, choice and
 range. What depends on the system the config (and its overrides) make, a signal's name, the
 channel of a ``passive`` check, the Human that excites a ``transparency`` check, a time inside the
@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import copy
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 

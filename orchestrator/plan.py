@@ -163,14 +163,13 @@ The reference implementation is :mod:`orchestrator.master`.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from .graph import feedthrough_graph, is_loop, strongly_connected, tear
-from .system import DIVERGENCE_BOUND, ConfigWarning  # noqa: F401 (DIVERGENCE_BOUND: "Faults")
+from .system import DIVERGENCE_BOUND  # noqa: F401 (DIVERGENCE_BOUND: "Faults")
 
 # Newton settings shared by both masters (see "Loops" above).
 PERTURBATION = 1e-6
@@ -404,7 +403,7 @@ class Plan:
     step: float
     n_steps: int
     divergence_bound: float = DIVERGENCE_BOUND
-    warnings: list = field(default_factory=list)  # what make_plan warned about (summary.json)
+    warnings: list = field(default_factory=list)  # what the plan warns about (summary.json; shown by a top call)
     groups: list = field(default_factory=list)  # of FastGroup, stepped after do_step
 
     @property
@@ -603,8 +602,6 @@ def make_plan(system) -> Plan:
         reals = {p.vr: p.name for p in comp.interface.ports.values() if p.type == "Real"}
         instances.append(Instance(name, comp.path, values, verify=comp.builtin is not None,
                                   real_names=reals))
-    for message in warned:
-        warnings.warn(message, ConfigWarning, stacklevel=2)
     return Plan(instances=instances, slot_names=slot_names, initial=np.array(initial, dtype=np.float64),
                 point=point, do_step=tuple(i for i in range(len(names)) if i not in fast),
                 record=np.array(record, dtype=np.int64),

@@ -12,7 +12,6 @@ and the paper's. Every design also gets the sampled loop's spectral radius at th
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,9 +128,7 @@ def designs(config, overrides=()) -> tuple:
 
     doc = load_document(config, overrides)
     case, Pe, prepared = analysis_case(doc)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        system = load_system(config, overrides)
+    system = load_system(doc)
     try:
         cut = sides(system)
     except (CertificateError, NotLinear):
@@ -175,10 +172,7 @@ def designs(config, overrides=()) -> tuple:
         cert = certify(M, cut) if cut is not None else None
         refused = ""
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                loop = sampled_loop(load_system(config, list(overrides) + [
-                    f"{k}={v!r}" for k, v in design_assignments(values).items()]))
+            loop = sampled_loop(load_system(doc, [f"{k}={v!r}" for k, v in design_assignments(values).items()]))
             rho = loop.spectral_radius()
         except NotLinear:
             rho = None

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Document, apply_overrides, load_document, located
+from .config import located
 from .engines import engine_runner
 from .plan import FMI2_FATAL, FMUError, Interrupted, LoopError, SignalError, make_plan
-from .system import System, system_from_document
+from .system import System, load_system, show_warnings
 from . import results as _results
 
 
@@ -84,28 +84,6 @@ class Result:
         return self.files
 
 
-def load(config, overrides=()) -> System:
-    """Load and validate a system config.
-
-    Parameters
-    ----------
-    config : str, Path, dict or Document
-        A TOML file, or the config already read as a dict (e.g. by a study).
-    overrides : iterable of str
-        ``DOTTED.PATH=VALUE`` overrides.
-    """
-    if isinstance(config, Document):
-        doc = config
-        if overrides:
-            doc.overridden |= apply_overrides(doc.data, overrides)
-    elif isinstance(config, dict):
-        data = json.loads(json.dumps(config))
-        doc = Document(data=data, overridden=apply_overrides(data, overrides))
-    else:
-        doc = load_document(config, overrides)
-    return system_from_document(doc)
-
-
 def _sha256(path: Path) -> str | None:
     return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
 
@@ -134,13 +112,14 @@ def build_shipped(system) -> None:
 
 
 def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | None = None,
-             build: bool = True, raise_errors: bool = True) -> Result:
+             build: bool = True, raise_errors: bool = True, warn: bool = True) -> Result:
     """Load, validate and co-simulate a system config.
 
     Parameters
     ----------
     config : str, Path, dict, Document or System
-        The system config (a :class:`System` is used as it is).
+        The system config (:func:`orchestrator.system.load_system`; a :class:`System` is used
+        as it is).
     overrides : iterable of str
         ``DOTTED.PATH=VALUE`` overrides.
     engine : {"auto", "compiled", "python"}
@@ -152,18 +131,24 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
     raise_errors : bool
         Raise :class:`SimulationError` when the run fails (its ``result`` holds the rows
         computed before the failure); otherwise return the partial result with ``error`` set.
+    warn : bool
+        Show the config's and the plan's warnings (``summary["warnings"]``) once, before the
+        run, as :class:`~orchestrator.system.ConfigWarning` s; False for a caller that runs a
+        config it reports on itself (a check, a study's point, a design of an experiment).
 
     Returns
     -------
     Result
     """
-    system = config if isinstance(config, System) else load(config, overrides)
+    system = load_system(config, overrides)
     if build:
         build_shipped(system)
     for signal in _results.energy_signals(system):
         if signal not in system.record:
             system.record.append(signal)
     plan = make_plan(system)
+    if warn:  # before the run (a jacobi loop may diverge)
+        show_warnings(system.warnings + plan.warnings)
     run, engine_name = engine_runner(engine)
     began = _time.perf_counter()
     error = None

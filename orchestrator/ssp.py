@@ -45,7 +45,6 @@ import math
 import os
 import re
 import tomllib
-import warnings
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -55,7 +54,7 @@ from lxml import etree
 from .config import ConfigError, load_toml
 from .outputs import refuse_replacing_archive
 from .paths import OutsideFolder, inside
-from .system import ConfigWarning
+from .system import load_system, show_warnings
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -172,8 +171,10 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
 
     Parameters
     ----------
-    config : str or Path
-        The system config (TOML); it is validated first (:func:`orchestrator.system.load_system`).
+    config : str, Path, dict, Document or System
+        The system config, validated first (:func:`orchestrator.system.load_system`). Its
+        warnings and the export's (algebraic loops, String parameters) are shown once
+        (:func:`orchestrator.system.show_warnings`).
     target : str or Path
         The ``.ssp`` file to write; one that exists is replaced when telecosim exported it
         (its SSD carries telecosim's annotation) or with ``force``.
@@ -197,7 +198,6 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
         When a component's FMU needs a rebuild that fails.
     """
     from .build import build_component
-    from .system import load_system
 
     system = load_system(config, overrides)
     if system.fast_groups:
@@ -225,10 +225,11 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
     units = {}
     for path in resources.values():
         units.update(_units_of(path))
+    title = system.doc.path.stem if system.doc.path else "system"
 
     root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={k: NS[k] for k in ("ssd", "ssc")},
-                         version="1.0", name=Path(config).stem, generationTool="telecosim")
-    ssd_system = etree.SubElement(root, _q("ssd", "System"), name=Path(config).stem)
+                         version="1.0", name=title, generationTool="telecosim")
+    ssd_system = etree.SubElement(root, _q("ssd", "System"), name=title)
     elements = etree.SubElement(ssd_system, _q("ssd", "Elements"))
     ssv_files = {}
     used_units = set()
@@ -264,16 +265,17 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
             etree.SubElement(connections, _q("ssd", "Connection"), startElement=c.source[0],
                              startConnector=c.source[1], endElement=c.target[0], endConnector=c.target[1])
     _oms_annotation(ssd_system, system)
+    warned = list(system.warnings)
     warning = loop_warning(system)
     if warning:
         ssd_system.set("description", warning)
-        warnings.warn(f"{system.doc.path or '<config>'}: {warning}", ConfigWarning, stacklevel=2)
+        warned.append(f"{system.doc.path or '<config>'}: {warning}")
     strings = [f"{c.name}.{p}" for c in system.components.values() for p, v in c.values.items()
                if c.interface.ports[p].type == "String"]
     if strings:
-        warnings.warn(f"{system.doc.path or '<config>'}: the String parameter(s) {', '.join(strings)} "
+        warned.append(f"{system.doc.path or '<config>'}: the String parameter(s) {', '.join(strings)} "
                       "are bound in the SSP, but OMSimulator ignores String parameter values "
-                      "(docs/interop.md).", ConfigWarning, stacklevel=2)
+                      "(docs/interop.md).")
     if enumerations:
         holder = etree.SubElement(root, _q("ssd", "Enumerations"))
         for name, items in sorted(enumerations.items()):
@@ -303,6 +305,7 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
         for name, path in sorted(resources.items()):
             archive.write(path, name)
     partial.replace(target)
+    show_warnings(warned)
     return target
 
 

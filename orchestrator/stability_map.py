@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +35,7 @@ from .case import analysis_case
 from .config import ConfigError, Document
 from .optimize.sampled import NoSampledDesign, sampled_optimum
 from .optimize import design_overrides, design_values
-from .system import System, system_from_document
+from .system import System, load_system, show_warnings
 
 #: Default round-trip delays (steps): every one up to 7 (the shortest delays fail first on a
 #: sampled device), then about log-spaced to 200.
@@ -209,7 +208,7 @@ def _designs(doc: Document, notes: list) -> list:
     b = case.wave_optimum().b
     out.append(("wave_optimum", tuple(design_overrides({"mode": "wave", "b": float(b)}))))
     try:  # the designs of --certify sampled, for the config's own loop
-        cut = sides(system_from_document(doc))
+        cut = sides(load_system(doc))
         _, Pe, prepared = analysis_case(doc)
         supply = (-float(Pe[0, 0]), -float(Pe[1, 1]))
         opt = case.optimize
@@ -222,12 +221,6 @@ def _designs(doc: Document, notes: list) -> list:
     except (CertificateError, NotLinear) as exc:
         notes.append(f"no sampled designs: {exc}")
     return out
-
-
-def _validated(doc: Document) -> System:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)
 
 
 def check_axes(delays, rates, masses) -> None:
@@ -270,7 +263,8 @@ def stability_map(doc: Document, delays=DELAYS, rates=RATES, masses=MASSES, desi
 
     check_axes(delays, rates, masses)
     start = time.perf_counter()
-    base = _validated(doc)
+    base = load_system(doc)
+    show_warnings(base.warnings)
     _check_loop(doc, base)
     notes = []
     scheme = base.components["hsi"].choice("scheme")
@@ -282,7 +276,7 @@ def stability_map(doc: Document, delays=DELAYS, rates=RATES, masses=MASSES, desi
                        scheme, [], notes)
     with threadpool_limits(BLAS_THREADS):
         for name, overrides in chosen:
-            system = _validated(doc.with_overrides(overrides))
+            system = load_system(doc, overrides)
             try:
                 M = _scattering_matrix(system.components["scattering_l"])
                 certificate = certify(M, sides(system))

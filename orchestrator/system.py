@@ -1,15 +1,18 @@
 """A system config, validated: instances, their FMU interfaces, parameter values, connections.
 
-:func:`load_system` reads a system config (TOML, see ``docs/orchestrator.md``) and checks it
-completely before anything runs; every mistake is a :class:`~orchestrator.config.ConfigError`
-naming the file, the key (and line) and the fix. :func:`orchestrator.plan.make_plan` turns
-the resulting :class:`System` into what the masters execute.
+:func:`load_system` reads a system config (TOML, see ``docs/orchestrator.md``; or a dict or a
+:class:`~orchestrator.config.Document`) and checks it completely before anything runs; every
+mistake is a :class:`~orchestrator.config.ConfigError` naming the file, the key (and line) and
+the fix. What runs but probably not as meant is a warning, kept as data in
+``System.warnings`` (a top call shows them once, :func:`show_warnings`).
+:func:`orchestrator.plan.make_plan` turns the resulting :class:`System` into what the masters
+execute.
 """
 
 from __future__ import annotations
 
 import functools
-
+import json
 import math
 import re
 import warnings
@@ -17,7 +20,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .checks_section import read_checks
-from .config import ConfigError, Document, load_document
+from .config import ConfigError, Document, apply_overrides, load_document
 from .graph import scattering_pairs
 from .paths import fmus_dir
 from .spec import MODE_PARAMETERS, component_names, depends_for, load_spec, violation
@@ -77,6 +80,16 @@ EXPORT_NAME_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
 
 class ConfigWarning(UserWarning):
     """A config that runs but probably not as meant (e.g. an unconnected input)."""
+
+
+def show_warnings(messages) -> None:
+    """Show a config's warnings (``System.warnings``, ``Plan.warnings``, an export's), each
+    message once, as :class:`ConfigWarning` s: the one place that issues them. Only a top call
+    shows them (:func:`orchestrator.simulate.simulate`, the exports, a command); whatever it
+    calls keeps them as data. The CLI prints each as one ``warning:`` line
+    (:func:`orchestrator.cli.common.user_errors`)."""
+    for message in dict.fromkeys(messages):
+        warnings.warn(message, ConfigWarning, stacklevel=3)
 
 
 @dataclass(frozen=True)
@@ -190,6 +203,9 @@ class Export:
     inputs: list
     outputs: list
     parameters: list
+    #: the exported parameters its blocks' ``mode`` ignores, left out of ``parameters``
+    #: (:func:`_ignored_by_mode`; a warning of the system)
+    left_out: list = field(default_factory=list)
 
     @property
     def ports(self) -> list:
@@ -689,14 +705,7 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
                             "give them the same value: one parameter sets them all.")
         parameters.append(port(signals[0], name, "parameter", signals, values[0]))
     ignored = _ignored_by_mode(components, parameters)
-    if ignored:
-        message = (f"{doc.path or '<config>'}: export.parameters: "
-                   + "; ".join(f"{p.name} sets {', '.join(f'{i}.{v}' for i, v in p.targets)}, which "
-                               f"mode = {components[p.targets[0][0]].choice('mode')!r} ignores" for p in ignored)
-                   + ": left out of the system FMU (drop it from [export.parameters], or export the "
-                   "blocks' mode too).")
-        warnings.warn(message, ConfigWarning, stacklevel=3)
-        parameters = [p for p in parameters if p not in ignored]
+    parameters = [p for p in parameters if p not in ignored]
     shared = {n for names in MODE_PARAMETERS.values() for n in names} | {"mode"}
     for left, right in scattering_pairs(components, connections):
         for p in parameters:
@@ -712,7 +721,17 @@ def _export(doc: Document, components: dict, connections: list, record: list) ->
         if names.count(name) > 1:
             raise doc.error(f"{name!r} names two variables of the system FMU.", "export",
                             "give each exposed parameter a name of its own.")
-    return Export(inputs, outputs, parameters)
+    return Export(inputs, outputs, parameters, ignored)
+
+
+def _left_out_warning(doc: Document, components: dict, ignored: list) -> str:
+    """The warning for the exported parameters left out of the system FMU
+    (:func:`_ignored_by_mode`)."""
+    return (f"{doc.path or '<config>'}: export.parameters: "
+            + "; ".join(f"{p.name} sets {', '.join(f'{i}.{v}' for i, v in p.targets)}, which "
+                        f"mode = {components[p.targets[0][0]].choice('mode')!r} ignores" for p in ignored)
+            + ": left out of the system FMU (drop it from [export.parameters], or export the "
+            "blocks' mode too).")
 
 
 def _ignored_by_mode(components: dict, parameters: list) -> list:
@@ -791,26 +810,43 @@ def _check_record_size(doc: Document, system: System) -> None:
                      "shorten the run, lengthen the step or record fewer signals ([record] signals)")
 
 
-def load_system(path, overrides=()) -> System:
-    """Load and validate a system config.
+def load_system(config, overrides=()) -> System:
+    """Load and validate a system config: the one way to get a :class:`System`.
 
     Parameters
     ----------
-    path : str or Path
-        The TOML file.
+    config : str, Path, dict, Document or System
+        A TOML file; the config already read as a dict (e.g. by a study; it is copied); a
+        :class:`~orchestrator.config.Document`; or a :class:`System`, returned as it is when
+        there are no ``overrides`` (with them, its document is validated again with them).
     overrides : iterable of str
-        ``DOTTED.PATH=VALUE`` overrides (``--set``).
+        ``DOTTED.PATH=VALUE`` overrides (``--set``). A given Document (or dict) is not changed:
+        the overrides apply to a copy (:meth:`~orchestrator.config.Document.with_overrides`).
 
     Returns
     -------
     System
+        Its warnings (a config that runs, probably not as meant) are in ``System.warnings``:
+        nothing is printed (the command, or the Python API's top call, shows them).
 
     Raises
     ------
     ConfigError
         For any mistake, naming the file, key, line and fix.
     """
-    return system_from_document(load_document(path, overrides))
+    overrides = list(overrides)
+    if isinstance(config, System):
+        if not overrides:
+            return config
+        config = config.doc
+    if isinstance(config, Document):
+        doc = config.with_overrides(overrides) if overrides else config
+    elif isinstance(config, dict):
+        data = json.loads(json.dumps(config))
+        doc = Document(data=data, overridden=apply_overrides(data, overrides))
+    else:
+        doc = load_document(config, overrides)
+    return _validate(doc)
 
 
 def grid_settings(doc: Document):
@@ -863,7 +899,7 @@ def _known_keys(doc: Document) -> None:
     doc.table("checks")  # a table (of check tables); orchestrator.checks reads the rest
 
 
-def system_from_document(doc: Document) -> System:
+def _validate(doc: Document) -> System:
     """Validate a loaded :class:`~orchestrator.config.Document` into a :class:`System`."""
     _known_keys(doc)
     start, stop, step, n_steps, method, tolerance, max_iterations, bound = _simulation(doc)
@@ -887,6 +923,8 @@ def system_from_document(doc: Document) -> System:
     if doc.get("optimize") is not None:
         optimize_settings(doc)
     read_checks(doc, VARIABLE_TABLES)  # as written: `check` validates them against the system
+    if system.export.left_out:
+        system.warnings.append(_left_out_warning(doc, components, system.export.left_out))
     connected = {c.target for c in connections}
     for comp in components.values():
         for port in comp.interface.of("input"):
@@ -895,5 +933,4 @@ def system_from_document(doc: Document) -> System:
                            f"its start value {comp.value(port.name)!r} is used (set "
                            f"{comp.key}.{port.name} to silence this).")
                 system.warnings.append(message)
-                warnings.warn(message, ConfigWarning, stacklevel=2)
     return system

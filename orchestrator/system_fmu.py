@@ -46,7 +46,7 @@ from .engine import Tables
 from .graph import feedthrough_graph
 from .plan import PERTURBATION, STALL_RATIO, make_plan
 from .spec import Spec, Variable, assign_value_references, c_header, model_description
-from .system import load_system
+from .system import load_system, show_warnings
 
 PLAN_VERSION = 3  # of resources/system.plan (PLAN_VERSION in system_model.c); 3: fast groups
 ENGINE_DIR = Path(__file__).parent / "engine"
@@ -196,9 +196,10 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
 
     Parameters
     ----------
-    config : str or Path
-        The system config (TOML), validated first (:func:`orchestrator.system.load_system`);
-        its ``[export]`` table gives the FMU's interface.
+    config : str, Path, dict, Document or System
+        The system config, validated first (:func:`orchestrator.system.load_system`); its
+        ``[export]`` table gives the FMU's interface. Its warnings and the plan's are shown
+        once (:func:`orchestrator.system.show_warnings`).
     target : str or Path
         The ``.fmu`` file to write; one that exists is replaced when telecosim exported it
         (it holds ``resources/system.plan``) or with ``force``.
@@ -224,7 +225,7 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
     system = load_system(config, overrides)
     target = Path(target)
     refuse_replacing_archive(target, "resources/system.plan", b"", force, system.doc.path)
-    stem = Path(str(config)).stem
+    stem = system.doc.path.stem if system.doc.path else "system"
     model = _identifier(stem)
     system = replace(system, record=[p.targets[0] for p in system.export.outputs])
     plan = make_plan(system)
@@ -272,7 +273,7 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
         result = run_compiler(["gcc", *system_flags, f"-I{src}", "-o", str(binary),
                                *[str(src / f) for f in c_files], "-lm", "-ldl"])
         if result.returncode != 0:
-            raise BuildError(f"gcc failed for the system FMU of {config}:\n{result.stderr}")
+            raise BuildError(f"gcc failed for the system FMU of {system.doc.path or '<config>'}:\n{result.stderr}")
         description = model_description(spec, c_files)
         target.parent.mkdir(parents=True, exist_ok=True)
         partial = target.with_name(target.name + ".part")
@@ -292,5 +293,6 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
                     info.compress_type = zipfile.ZIP_DEFLATED
                     archive.writestr(info, data)
         os.replace(partial, target)
+    show_warnings(system.warnings + plan.warnings)
     return target
 

@@ -21,7 +21,6 @@ each design's displayed impedance ``Z_h`` against the environment's ``Z_e`` (nom
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +30,8 @@ from .analysis.impedance import displayed_impedance, static_stiffness
 from .analysis.plot import finish_impedances
 from .case import load_case
 from .showcase import Design, designs
-from .simulate import build_shipped, load, simulate
+from .simulate import build_shipped, simulate
+from .system import show_warnings
 from .transparency import estimate_impedance, multisine_frequencies
 
 #: Log-spaced frequencies of the band the RMS relative error is taken over (and the plot drawn).
@@ -175,12 +175,11 @@ def _table_frequencies(system, band) -> tuple:
     return np.logspace(np.log10(band[0]), np.log10(band[1]), TABLE_POINTS), False
 
 
-def _cosimulate(config, overrides, design: Design, w, settle, engine):
-    """The co-simulation of a design and its ``Z_h`` at ``w`` (None when the run failed)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        run = simulate(load(config, list(overrides) + design.overrides), engine=engine, build=False,
-                       progress=False, raise_errors=False)
+def _cosimulate(doc, design: Design, w, settle, engine):
+    """The co-simulation of a design of the config ``doc`` and its ``Z_h`` at ``w`` (None when
+    the run failed)."""
+    run = simulate(doc, design.overrides, engine=engine, build=False, progress=False,
+                   raise_errors=False, warn=False)
     if run.error is not None:
         return run, None
     return run, estimate_impedance(run.times, run["hsi.xdot_m"], run["scattering_l.f_m"], w, settle)
@@ -204,11 +203,9 @@ def verdict(config, overrides=(), engine: str = "auto", cosimulate: bool = True)
     ConfigError
         A config the analysis cannot read (e.g. no scattering blocks).
     """
-    found, prepared, _ = designs(config, overrides)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        system = load(config, overrides)
-    case = load_case(system.doc)
+    found, prepared, system = designs(config, overrides)
+    show_warnings(system.warnings)
+    case = load_case(system)
     env = case.env.nominal()
     band = case.grid.band()
     w, multisine = _table_frequencies(system, band)
@@ -224,7 +221,7 @@ def verdict(config, overrides=(), engine: str = "auto", cosimulate: bool = True)
         Zh_band = displayed_impedance(design.M, Ze_band, 1j * w_band, case.T)
         rms = float(np.sqrt(np.mean(np.abs(Zh_band - Ze_band) ** 2 / np.abs(Ze_band) ** 2)))
         stiffness = static_stiffness(lambda s_, M=design.M: displayed_impedance(M, env.response(s_)[0], s_, case.T))
-        run, cosim = (_cosimulate(config, overrides, design, w, settle, engine)
+        run, cosim = (_cosimulate(system.doc, design, w, settle, engine)
                       if multisine and cosimulate and not design.refused else (None, None))
         felt.append(Felt(design, displayed_impedance(design.M, Ze, s, case.T), cosim, stiffness, rms, run))
     K_e = static_stiffness(lambda s_: env.response(s_)[0])

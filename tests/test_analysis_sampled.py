@@ -159,13 +159,13 @@ def test_simulate_reproduces_the_cosimulation(config, overrides, more):
 
 
 def test_every_port_of_every_component_is_modelled():
-    from orchestrator.simulate import load
+    from orchestrator.system import load_system
 
     config = {"simulation": {"stop": 0.01, "step": 0.001},
               "components": {name.lower(): {"fmu": name} for name in BLOCKS}}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # every input is unconnected
-        loop = sampled_loop(load(config))
+        loop = sampled_loop(load_system(config))
     for name in BLOCKS:
         ports = {f"{name.lower()}.{v.name}" for v in load_spec(name).variables
                  if v.type == "Real" and v.causality in ("input", "output")}
@@ -303,13 +303,13 @@ def test_displayed_impedance_is_eq7_of_the_discrete_environment():
 
 def component(fmu_name: str, **values):
     """One instance (a system of it alone) with ``values``, for :func:`block`."""
-    from orchestrator.simulate import load
+    from orchestrator.system import load_system
 
     config = {"simulation": {"stop": 0.01, "step": 0.001},
               "components": {"x": {"fmu": fmu_name, **values}}}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # every input is unconnected
-        return load(config).components["x"]
+        return load_system(config).components["x"]
 
 
 @pytest.mark.parametrize("fmu_name, values", [

@@ -19,7 +19,7 @@ from orchestrator.config import load_document
 from orchestrator.experiment.stability import long_run
 from orchestrator.optimize import design_assignments, design_overrides, design_values
 from orchestrator.stability_map import point, variant
-from orchestrator.system import system_from_document
+from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
@@ -37,7 +37,7 @@ DELAYS = tuple(range(1, 11)) + (14, 20, 50, 100, 200)
 def quiet(doc):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return system_from_document(doc)
+        return load_system(doc)
 
 
 @functools.lru_cache(maxsize=None)
@@ -97,7 +97,7 @@ def test_certified_designs_decay_in_60_s_cosimulations_at_their_tightest_delay(c
             continue
         N = DELAYS[int(np.argmax([p.rho for p in points]))]
         T1 = (N // 2) * h
-        run = long_run(doc.with_overrides([f"components.channel.T1={T1!r}", f"components.channel.T2={N * h - T1!r}"]),
+        run = long_run(load_system(doc, [f"components.channel.T1={T1!r}", f"components.channel.T2={N * h - T1!r}"]),
                        {"long_run": 60.0}, "auto")
         assert run.diverged_at is None and run.duration == pytest.approx(60.0, abs=2 * h), name
         assert run.peaks[-1] < run.peaks[0], (name, N)  # the free response decays

@@ -23,7 +23,7 @@ from orchestrator.analysis.scattering import rotation, scattering_matrix, wave_v
 from orchestrator.case import analysis_case
 from orchestrator.config import load_document
 from orchestrator.optimize.sampled import NoSampledDesign, sampled_optimum
-from orchestrator.system import system_from_document
+from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
@@ -44,7 +44,7 @@ def loop(config):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         case, Pe, prepared = analysis_case(doc)
-        cut = sides(system_from_document(doc))
+        cut = sides(load_system(doc))
     Ms = {cls: case.optimum(cls).M for cls in ("diagonal", "symmetric")}
     Ms["table1"] = scattering_matrix(TABLE1, Pe).M
     B, theta = wave_variables(float(case.wave_optimum().b))

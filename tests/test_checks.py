@@ -21,7 +21,7 @@ from orchestrator.checks.definition import is_study
 from orchestrator.cli import main
 from orchestrator.config import ConfigError, load_document
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.system import load_system, system_from_document
+from orchestrator.system import load_system
 
 DATA = Path(__file__).parent / "data"
 #: Everything from this line on is a shipped config's checks (removed to write the tests' own).
@@ -367,7 +367,7 @@ def test_a_misspelt_check_key_is_located(tmp_path):
     line = path.read_text().splitlines().index('signl = "environment.f_e"') + 1
     with pytest.raises(ConfigError) as caught:
         doc = load_document(path)
-        parse_checks(doc, system_from_document(doc))
+        parse_checks(doc, load_system(doc))
     assert str(caught.value).startswith(f"{path}:{line}: [checks.peak.signl] unknown key 'signl'.")
     assert "Fix: use one of kind, set, over, signal" in str(caught.value)
 
@@ -484,7 +484,7 @@ def test_every_shipped_config_carries_checks_that_validate():
         if is_study(doc):
             assert "checks" not in doc.data
             continue
-        checks = parse_checks(doc, system_from_document(doc))
+        checks = parse_checks(doc, load_system(doc))
         assert {"stable"} & {c.kind for c in checks}, f"{path} has no stable check"
         checked += 1
     assert checked  # (every system config of configs/ was read above)

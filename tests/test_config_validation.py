@@ -118,10 +118,13 @@ def test_two_sources_for_one_input(tmp_path):
 
 
 def test_unconnected_input_warns_and_uses_the_start_value(tmp_path):
+    """The warning is data (System.warnings): loading shows nothing, a top call shows it."""
     text = replace('  "hsi.x_m -> human.x_m",\n', "")
-    with pytest.warns(ConfigWarning, match=r"human\.x_m is not connected; its start value 0\.0"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConfigWarning)
         system = load_system(write(tmp_path, text))
-    assert len(system.warnings) == 1 and "human.x_m" in system.warnings[0]
+    assert len(system.warnings) == 1
+    assert re.search(r"human\.x_m is not connected; its start value 0\.0", system.warnings[0])
 
 
 def test_explicit_start_value_silences_the_warning(tmp_path):

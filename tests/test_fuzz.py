@@ -35,7 +35,7 @@ from orchestrator.plan import make_plan
 from orchestrator.study import load_study
 from orchestrator.study.kinds import check as check_task
 from orchestrator.study.plots import check as check_plots
-from orchestrator.system import load_system, system_from_document
+from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
@@ -208,7 +208,7 @@ def test_a_mutated_checks_table_parses_or_says_why(tmp_path_factory, example):
     path = write(tmp_path_factory, source, text)
     try:
         doc = load_document(path)
-        quiet(parse_checks, doc, quiet(system_from_document, doc))
+        quiet(parse_checks, doc, quiet(load_system, doc))
     except ConfigError as error:
         assert_located(error, path)
 

@@ -12,7 +12,7 @@ from orchestrator.engine import run_plan
 from orchestrator.master import run as python_run
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.plan import SignalError, SolveLoop, make_plan
-from orchestrator.simulate import SimulationError, load, simulate
+from orchestrator.simulate import SimulationError, simulate
 from orchestrator.system import ConfigWarning, load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
@@ -25,8 +25,7 @@ SHORT = ["simulation.stop=0.3"]
 def plan_of(config, overrides):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConfigWarning)
-        return make_plan(load_system(config, overrides) if not isinstance(config, dict)
-                         else load(config, overrides))
+        return make_plan(load_system(config, overrides))
 
 
 def run_with(plan, runner):
@@ -264,7 +263,7 @@ def test_the_device_under_a_held_force_converges_to_the_continuous_hand_at_first
                                   "hsi.xdot_m -> human.xdot_m"]}
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConfigWarning)  # hsi.f_m unconnected: the held input
-            loop = sampled_loop(load(config))
+            loop = sampled_loop(load_system(config))
         assert loop.state_names == ["hsi.x_handle", "hsi.xdot_handle"]
         held = loop.B[:, [loop.input_names.index("hsi.f_m")]]
         errors.append(np.linalg.norm(loop.A - phi) + np.linalg.norm(held - gamma) / h)
@@ -284,7 +283,7 @@ def test_the_loops_spectral_radius_converges_to_that_of_the_continuous_hand():
             "connections": [c for c in doc.data["connections"] if "human" not in c and "hsi" not in c]}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConfigWarning)  # scattering_l.xdot_m: the loop's input
-        side = sampled_loop(load(rest))
+        side = sampled_loop(load_system(rest))
     i, o = side.input_names.index("scattering_l.xdot_m"), side.output_names.index("scattering_l.f_m")
     phi, gamma = continuous_hand(side.h)
     velocity = np.array([[0.0, 1.0]])  # xdot_m at t_k: the device's state (zoh)

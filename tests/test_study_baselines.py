@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.simulate import load
+from orchestrator.system import load_system
 from orchestrator.study import load_study
 from orchestrator.study.definition import apply_point
 from orchestrator.study.kinds import cosim
@@ -52,7 +52,7 @@ def test_generalized_design_is_the_certified_optimum_of_the_base(study):
 def test_every_design_is_a_valid_loop(study, fmus):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        systems = {d: load(config_of(study, jitter=0.0, loss=0.0, net_seed=1, design=d))
+        systems = {d: load_system(config_of(study, jitter=0.0, loss=0.0, net_seed=1, design=d))
                    for d in DESIGNS}
     channel = {d: s.components["channel"] for d, s in systems.items()}
     assert {d for d in DESIGNS if channel[d].builtin == "TdpaChannel"} == {"tdpa_wave", "tdpa_direct"}

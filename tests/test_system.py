@@ -1,5 +1,6 @@
 """The wired graph: feedthrough components, tearing, step order, and no hidden delay."""
 
+import re
 import warnings
 from pathlib import Path
 
@@ -85,8 +86,8 @@ def test_gauss_seidel_reads_every_output_after_its_inputs():
 
 def test_jacobi_reads_everything_then_sets_everything():
     system = load_system(SECTION5, ['simulation.method="jacobi"'])
-    with pytest.warns(ConfigWarning, match="cannot solve the algebraic loop"):
-        plan = make_plan(system)
+    plan = make_plan(system)
+    assert len(plan.warnings) == 1 and "cannot solve the algebraic loop" in plan.warnings[0]
     kinds = [type(op) for op in plan.point]
     assert SolveLoop not in kinds
     first_set = kinds.index(Set)
@@ -196,11 +197,14 @@ def test_jacobi_on_an_algebraic_loop_warns_at_plan_time_and_in_the_summary():
     summary.json; the default method solves it and says nothing."""
     from orchestrator.simulate import simulate
 
-    with pytest.warns(ConfigWarning, match=r'jacobi" cannot solve the algebraic loop of this system '
-                      r'\(12 signals: human.f_h'):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConfigWarning)
         result = simulate(EYE_SINGLE_RATE, ["simulation.stop=0.01", 'simulation.method="jacobi"'],
                           progress=False)
-    assert any("cannot solve the algebraic loop" in w for w in result.summary["warnings"])
+    shown = [str(w.message) for w in caught if issubclass(w.category, ConfigWarning)]
+    assert len(shown) == 1, shown  # the Python API's top call shows it, once
+    assert re.search(r'jacobi" cannot solve the algebraic loop of this system \(12 signals: human.f_h', shown[0])
+    assert result.summary["warnings"] == shown
     with warnings.catch_warnings():
         warnings.simplefilter("error", ConfigWarning)
         plan = make_plan(load_system(SECTION5))

@@ -1,7 +1,7 @@
 """The checks of a config as ``telecosim check`` takes them: validated against the system.
 
 Every command checks the ``[checks]`` section as written when it loads a config
-(:func:`orchestrator.system.system_from_document` with :mod:`orchestrator.checks_section`).
+(:func:`orchestrator.system.load_system` with :mod:`orchestrator.checks_section`).
 ``check`` reads it against the system (signals, energies, the Human's excitation, each check's
 config at its first point), and on top here: the config at every value of every ``over`` axis,
 and the analysis case of the checks that read one.
@@ -9,11 +9,9 @@ and the analysis case of the checks that read one.
 
 from __future__ import annotations
 
-import warnings
-
 from ..checks_section import at_check, point_document, read_checks
 from ..config import ConfigError, Document
-from ..system import VARIABLE_TABLES, System, system_from_document
+from ..system import VARIABLE_TABLES, System, load_system
 
 
 def is_study(doc: Document) -> bool:
@@ -29,7 +27,7 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
     doc : Document
         The config (with its overrides).
     system : System
-        ``doc`` validated (:func:`orchestrator.system.system_from_document`).
+        ``doc`` validated (:func:`orchestrator.system.load_system`).
     validate_points : bool
         Also validate the config at every point of every check's ``over`` axis: a refused
         assignment is reported at the check.
@@ -39,7 +37,7 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
     ConfigError
         For any mistake, located at the check's key.
     """
-    checks = read_checks(doc, VARIABLE_TABLES, system, _validated)
+    checks = read_checks(doc, VARIABLE_TABLES, system, load_system)
     for check in checks:
         first = point_document(doc, check.assignments,
                                check.axis.assignments(check.axis.values[0]) if check.axis else {})
@@ -48,7 +46,7 @@ def parse_checks(doc: Document, system: System, validate_points: bool = True) ->
         if validate_points and check.axis is not None:
             for value in check.axis.values[1:]:
                 try:
-                    _validated(point_document(doc, check.assignments, check.axis.assignments(value)))
+                    load_system(point_document(doc, check.assignments, check.axis.assignments(value)))
                 except ConfigError as exc:
                     raise at_check(doc, check.key, "over", exc, value) from None
     return checks
@@ -64,9 +62,3 @@ def _analysis_case(doc: Document, key: str, at: Document) -> None:
     except ConfigError as exc:
         raise doc.error(f"reads the analysis case of the config, which refuses it: {exc.message}",
                         key, exc.fix or "remove the check.") from None
-
-
-def _validated(doc: Document) -> System:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)

@@ -52,10 +52,10 @@ class Point:
     """
 
     def __init__(self, doc: Document, checks, update_golden: bool = False):
-        from .definition import _validated
+        from ..system import load_system
 
         self.doc, self.checks, self.update_golden = doc, list(checks), update_golden
-        self.system = _validated(doc)
+        self.system = load_system(doc)
         self.record = list(self.system.record)  # what the config records (before the checks add)
         self._cache = {}
 
@@ -71,7 +71,7 @@ class Point:
 
             self.system.record += needed_signals([c for c in self.checks if c.cosim], self.system)
             self._cache["run"] = simulate(self.system, build=False, raise_errors=False,
-                                          progress=False)
+                                          progress=False, warn=False)
         return self._cache["run"]
 
     def loop(self):
@@ -211,12 +211,11 @@ def growth_of(result) -> tuple:
 
 def _growth(point: Point, o: dict, notes: list) -> dict:
     from ..simulate import simulate
-    from .definition import _validated
 
     system = point.system
     steps = max(1, round(o["run_for"] / system.step))
     doc = point_document(point.doc, (), {"simulation.stop": system.start + steps * system.step})
-    result = simulate(_validated(doc), build=False, raise_errors=False, progress=False)
+    result = simulate(doc, build=False, raise_errors=False, progress=False, warn=False)
     growth, signal = growth_of(result)
     if result.error is not None:
         from ..plan import SignalError

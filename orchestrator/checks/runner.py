@@ -32,6 +32,7 @@ from pathlib import Path
 from ..config import ConfigError, Document, load_document
 from ..paths import CONFIGS_DIR, resolve_config
 from ..checks_section import Check, point_document
+from ..system import load_system, show_warnings
 from .definition import is_study, parse_checks
 from .evaluate import Point, check_to_dict, evaluate
 
@@ -335,9 +336,8 @@ class _Runner:
             if searched and not any(key in doc.data for key in CONFIG_KEYS):
                 report.skipped, report.skipped_kind = "not a telecosim config", "not a config"
                 return report
-            from .definition import _validated
-
-            system = _validated(doc)
+            system = load_system(doc)
+            show_warnings(system.warnings)
             checks = parse_checks(doc, system)
             if self.update_golden:
                 from .golden import check_replaceable
@@ -367,12 +367,11 @@ class _Runner:
     def _build(self, doc: Document, checks, system) -> None:
         """Build (when their sources changed) the FMUs of every point's components."""
         from ..build import BuildError, build_component
-        from .definition import _validated
 
         names = {c.builtin for c in system.components.values() if c.builtin}
         for check in checks:
             if check.assignments:
-                at = _validated(point_document(doc, check.assignments))
+                at = load_system(point_document(doc, check.assignments))
                 names |= {c.builtin for c in at.components.values() if c.builtin}
         try:
             for name in sorted(names):

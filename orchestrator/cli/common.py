@@ -3,8 +3,10 @@ that mean the same everywhere (``--set``, ``--out``, ``--engine``)."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
+import warnings
 
 import click
 
@@ -12,15 +14,40 @@ from ..config import ConfigError
 from ..engines import ENGINES
 
 
+@contextlib.contextmanager
+def warning_lines():
+    """Print each config warning the command's top calls show
+    (:func:`orchestrator.system.show_warnings`) as one ``warning:`` line on stderr, each
+    message once, when it is shown."""
+    from ..system import ConfigWarning
+
+    seen = set()
+    with warnings.catch_warnings():  # (restores showwarning and the filters on the way out)
+        warnings.simplefilter("always", ConfigWarning)
+        others = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if not issubclass(category, ConfigWarning):
+                return others(message, category, filename, lineno, file, line)
+            if str(message) not in seen:
+                seen.add(str(message))
+                click.echo(f"warning: {message}", err=True)
+
+        warnings.showwarning = show
+        yield
+
+
 def user_errors(func):
-    """Print a user's mistake (config, parameter, file, failed build) as one line, exit 2."""
+    """Print a user's mistake (config, parameter, file, failed build) as one line, exit 2;
+    the config's warnings as ``warning:`` lines, each once (:func:`warning_lines`)."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         from ..build import BuildError
 
         try:
-            return func(*args, **kwargs)
+            with warning_lines():
+                return func(*args, **kwargs)
         except (ConfigError, BuildError) as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(2)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..config import ConfigError, apply_overrides, load_document
 from ..optimize.sampled import MARGIN as SAMPLED_MARGIN
-from ..system import load_system
+from ..system import load_system, show_warnings
 from ..optimize.structure import BOUNDS, CLASSES, DESIGNS
 from .common import out_option, overrides_option, user_errors
 
@@ -104,7 +104,9 @@ def analyze(config, out, overrides):
     from ..analysis.scattering import ScatteringError, scattering_matrix, supply_matrix, transformed_supply
 
     doc = load_document(config, overrides)
-    case = load_case(doc)
+    system = load_system(doc)
+    show_warnings(system.warnings)
+    case = load_case(system)
     env_idx, left_idx, lmi = _indices(case, doc)
     Pe = supply_matrix(env_idx.delta, env_idx.eps)
     try:
@@ -151,7 +153,7 @@ def analyze(config, out, overrides):
                             "test": "eps_l + delta' > 0 and eps' + delta_l > 0 (Section 2.1) with (delta', eps') "
                                     "the certified supply: (delta_e, eps_e) for eq. (4)"},
               "disturbance_peak": dist}
-    result["sampled"] = _sampled_analysis(load_system(config, overrides), s.M)
+    result["sampled"] = _sampled_analysis(system, s.M)
     _write_json(out_dir / "analysis.json", result)
     bode(out_dir / "analysis_bode.png", s.M, case.env, case.T, lo, hi, title=f"{Path(config).name}: config B")
     verdict = result["stability"]["verdict"]
@@ -216,12 +218,13 @@ def optimize(config, cls, certify, margin, bounds, seed, out, overrides, apply_)
     from ..optimize import certified_optimum, swarm_optimum
 
     doc = load_document(config, overrides)
-    case = load_case(doc)
+    system = load_system(doc)
+    show_warnings(system.warnings)
+    case = load_case(system)
     settings = dict(case.optimize)
     settings.update({k: v for k, v in (("class", cls), ("bounds", bounds), ("seed", seed)) if v is not None})
     env_idx, left_idx, lmi = _indices(case, doc)
     prepared = _prepared(case, doc)
-    system = load_system(config, overrides)
     if (certify or default_certificate(system)) == "sampled":
         _optimize_sampled(config, doc, system, settings, env_idx, prepared, doc.output_dir(out),
                           overrides, apply_, SAMPLED_MARGIN if margin is None else margin)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import click
@@ -24,13 +23,8 @@ def export_fmu_command(config, target, overrides, force):
     inputs, the recorded signals, no parameters). It runs at the config's step (or whole
     multiples of it), on Linux x86-64.
     """
-    from ..system import ConfigWarning
     from ..system_fmu import export_fmu
 
     target = Path(target) if target else Path(Path(config).stem + ".fmu")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ConfigWarning)
-        path = export_fmu(config, target, overrides, force=force)
-    for warning in caught:
-        click.echo(f"warning: {warning.message}", err=True)
+    path = export_fmu(config, target, overrides, force=force)  # (shows the warnings)
     click.echo(f"wrote {path}")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import warnings
 from pathlib import Path
 
 import click
@@ -17,8 +16,6 @@ DEMO_OUT = Path("out") / "demo"
 
 def _report(result, out: Path) -> None:
     s = result.summary
-    for warning in s["warnings"]:
-        click.echo(f"warning: {warning}", err=True)
     rate = s["steps_per_second"]
     click.echo(f"{s['steps']} steps of {s['step']:g} s ({s['simulated_time_s']:g} s simulated) in "
                f"{s['stepping_time_s']:.3g} s with the {s['engine']} engine"
@@ -36,12 +33,10 @@ def _report(result, out: Path) -> None:
 
 def _simulate_and_write(config, overrides, out, engine, plots, force=False):
     from ..config import ConfigError
-    from ..simulate import load, simulate
-    from ..system import ConfigWarning
+    from ..simulate import simulate
+    from ..system import load_system
 
-    with warnings.catch_warnings():  # the CLI prints them once, in _report
-        warnings.simplefilter("ignore", ConfigWarning)
-        system = load(config, overrides)
+    system = load_system(config, overrides)
     out = system.doc.output_dir(out)  # before the run, so that a bad --out costs no simulation
     from ..results import unwritable
 
@@ -53,9 +48,7 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False):
     from ..results import FILES
 
     refuse_foreign(out, FILES, force, config)
-    with warnings.catch_warnings():  # (plan-time warnings too: they are in the summary)
-        warnings.simplefilter("ignore", ConfigWarning)
-        result = simulate(system, engine=engine, raise_errors=False)
+    result = simulate(system, engine=engine, raise_errors=False)  # (shows the warnings first)
     interrupted = result.summary["status"] == "interrupted"
     try:
         record(out, result.write(out, plots=plots))
@@ -92,13 +85,12 @@ def run(config, out, overrides, engine, no_plots, force, explain):
     """
     if explain:
         from ..plan import explain as explained, make_plan
-        from ..simulate import load
-        from ..system import ConfigWarning
+        from ..system import load_system, show_warnings
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConfigWarning)
-            system = load(config, overrides)
-            click.echo(explained(make_plan(system), system))
+        system = load_system(config, overrides)
+        plan = make_plan(system)
+        show_warnings(system.warnings + plan.warnings)
+        click.echo(explained(plan, system))
         return
     _simulate_and_write(config, overrides, out, engine, not no_plots, force)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import click
@@ -21,14 +20,9 @@ from .common import overrides_option, user_errors
 def export_ssp_command(config, target, overrides, inline, force):
     """Export a system CONFIG as an SSP 1.0 package (SystemStructure.ssd + the FMUs)."""
     from ..ssp import export_ssp
-    from ..system import ConfigWarning
 
     target = Path(target) if target else Path(Path(config).stem + ".ssp")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ConfigWarning)
-        path = export_ssp(config, target, overrides, inline=inline, force=force)
-    for warning in caught:
-        click.echo(f"warning: {warning.message}", err=True)
+    path = export_ssp(config, target, overrides, inline=inline, force=force)  # (shows the warnings)
     click.echo(f"wrote {path}")
 
 
@@ -46,7 +40,7 @@ def import_ssp_command(package, target, step, force):
     from ..config import ConfigError
     from ..ssp import import_ssp, write_config, written_by_import
 
-    from ..system import ConfigWarning, load_system
+    from ..system import load_system, show_warnings
 
     target = Path(target) if target else Path(Path(package).stem + ".toml")
     if target.exists() and not force and not written_by_import(target):
@@ -55,10 +49,6 @@ def import_ssp_command(package, target, step, force):
                           "add --force to replace it, or give another file with -o.")
     data = import_ssp(package, step=step, config_path=target, force=force)
     write_config(data, target)
-    with warnings.catch_warnings(record=True) as caught:  # check the result like `telecosim run`
-        warnings.simplefilter("always", ConfigWarning)
-        load_system(target)
-    for warning in caught:
-        click.echo(f"warning: {warning.message}", err=True)
+    show_warnings(load_system(target).warnings)  # the result checked like `telecosim run`
     click.echo(f"wrote {target} ({len(data['components'])} components, "
                f"{len(data['connections'])} connections)")

@@ -28,7 +28,6 @@ is computed.
 from __future__ import annotations
 
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +37,7 @@ from ..case import Case, analysis_case
 from ..config import ConfigError, Document, load_document
 from ..experiment.definition import Design
 from ..optimize.structure import BOUNDS
-from ..system import System, system_from_document
+from ..system import System, load_system, show_warnings
 
 #: The designs compared, in their default order, with what each is: the recipe of
 #: :mod:`orchestrator.experiment.designs` it is applied by, and its values (``"<bounds>"``: the
@@ -134,12 +133,6 @@ class Comparison:
         return Design(name, recipe, {k: fill.get(v, v) for k, v in values.items()}, "compare.designs")
 
 
-def _validated(doc: Document) -> System:
-    with warnings.catch_warnings():  # the loop's warnings (an unconnected d) are its own business
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)
-
-
 def _settings(doc: Document) -> dict:
     out = dict(DEFAULTS)
     out["bounds"] = doc.choice("compare.bounds", BOUNDS[::-1], out["bounds"])
@@ -199,7 +192,7 @@ def _loop(doc: Document, name: str, entry: dict) -> Loop:
             raise doc.error(f"file {str(path)!r} not found.", f"{key}.config",
                             "give a system config, relative to this file.")
         loop_doc, source = load_document(path, overrides), config
-    system = _validated(loop_doc)
+    system = load_system(loop_doc)
     for instance in INSTANCES:
         if instance not in system.components:
             raise loop_doc.error(f"the comparison needs a component instance `{instance}`.",
@@ -208,7 +201,7 @@ def _loop(doc: Document, name: str, entry: dict) -> Loop:
         raise loop_doc.error("the comparison needs a DelayChannel here: it puts the TdpaChannel in "
                              "for the tdpa design itself.", "components.channel.fmu",
                              'write fmu = "DelayChannel".')
-    case, supply, prepared = analysis_case(loop_doc)
+    case, supply, prepared = analysis_case(system)
     b = float(system.components["scattering_l"].value("b"))
     return Loop(name, loop_doc, system, case, supply, prepared, b, source)
 
@@ -231,7 +224,7 @@ def _check_points(comparison: Comparison) -> None:
                             "sweep's eigenvalue problems tractable.", "compare.delays",
                             f"use delays up to {MAX_DELAY_STEPS * loop.h:g} s.")
         try:
-            _validated(loop.doc.with_overrides(jittered(settings, settings["seeds"][0])))
+            load_system(loop.doc, jittered(settings, settings["seeds"][0]))
         except ConfigError as exc:
             raise doc.error(f"loop {loop.name!r} refuses the jitter: {exc.message}", "compare.jitter",
                             exc.fix or "use a smaller jitter.") from None
@@ -264,7 +257,7 @@ def load_comparison(config, overrides=()) -> Comparison:
         For any mistake, naming file, line, key and fix.
     """
     doc = load_document(config, overrides)
-    _validated(doc)  # the file itself is a system config ([compare]'s keys included)
+    show_warnings(load_system(doc).warnings)  # the file is a system config ([compare] included)
     settings, designs = _settings(doc), _designs(doc)
     entries = doc.table("compare.environments")
     if entries:

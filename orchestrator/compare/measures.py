@@ -24,7 +24,6 @@ owns it.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -35,7 +34,8 @@ from ..analysis.disturbance import disturbance_peak
 from ..analysis.impedance import static_stiffness
 from ..analysis.sampled import NotLinear, sampled_loop
 from ..optimize.family import certifying_supply
-from ..simulate import load, simulate
+from ..simulate import simulate
+from ..system import load_system
 from ..experiment.stability import assess
 
 #: Log-spaced points of the first-peak scan, and the relative residual of the characteristic
@@ -163,22 +163,16 @@ def disturbance(applied, loop, supply, band, w0: float = 1e-3) -> dict | None:
     return out
 
 
-def _validated(doc):
-    with warnings.catch_warnings():  # e.g. the channel's unconnected disturbance input d
-        warnings.simplefilter("ignore")
-        return load(doc)
-
-
 def stability(doc, settings: dict, engine: str):
     """The design's loop at its own step and delays: the sampled loop's spectral radius, a long
     run where it is near 1 or above, or where the loop is not linear
-    (:class:`orchestrator.experiment.stability.Stability`)."""
-    system = _validated(doc)
+    (:class:`orchestrator.experiment.stability.Stability`); ``doc`` is validated once."""
+    system = load_system(doc)
     try:
         loop, why = sampled_loop(system), None
     except NotLinear as exc:
         loop, why = None, str(exc)
-    return assess(doc, loop, why, {"warmup": 0.0, "long_run": settings["long_run"],
+    return assess(system, loop, why, {"warmup": 0.0, "long_run": settings["long_run"],
                                    "near": settings["near"]}, engine)
 
 
@@ -188,9 +182,9 @@ def delay_sweep(doc, delays) -> list:
     :data:`NEAR_ONE` of 1) and ``stable`` (None: undecided by rounding, or not linear)."""
     out = []
     for T in delays:
-        point = doc.with_overrides([f"components.channel.T1={T!r}", f"components.channel.T2={T!r}"])
+        point = [f"components.channel.T1={T!r}", f"components.channel.T2={T!r}"]
         try:
-            rho, error = sampled_loop(_validated(point)).spectral_radius_near(1.0, NEAR_ONE)
+            rho, error = sampled_loop(load_system(doc, point)).spectral_radius_near(1.0, NEAR_ONE)
         except NotLinear as exc:
             out.append({"T1": T, "rho": None, "error": None, "stable": None, "not_linear": str(exc)})
             continue
@@ -203,8 +197,8 @@ def channel_energy(doc, overrides, engine: str) -> dict:
     """``E:channel`` of a co-simulation of the design's loop with ``overrides`` (nothing but the
     energies recorded): its minimum, final value, the points where it is negative, and the
     run's error if it failed (the energy up to there)."""
-    result = simulate(_validated(doc.with_overrides([*overrides, "record.signals=[]"])), engine=engine,
-                      build=False, raise_errors=False, progress=False)
+    result = simulate(doc, [*overrides, "record.signals=[]"], engine=engine, build=False,
+                      raise_errors=False, progress=False, warn=False)
     energy = np.asarray(result["E:channel"], dtype=float)
     finite = energy[np.isfinite(energy)]
     tol = ENERGY_TOL * max(1.0, float(np.max(np.abs(finite)))) if len(finite) else 0.0

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +20,7 @@ import numpy as np
 from ..config import Document, load_document
 from ..identify import grid_multisine, samples_per_period
 from ..optimize.structure import BOUNDS, CLASSES
-from ..system import System, system_from_document
+from ..system import System, load_system, show_warnings
 
 #: Per recipe, the keys a design entry must give besides ``name`` and ``recipe``:
 #: ``optimum`` the certified optimum of a class and bound variant over ``[grid]``; ``family``
@@ -265,9 +264,8 @@ def load_experiment(config, overrides=(), names=()) -> Experiment:
         For any mistake in the system or in ``[experiment]``, naming file, line, key and fix.
     """
     doc = load_document(config, overrides)
-    with warnings.catch_warnings():  # the base loop's warnings are the designs' business
-        warnings.simplefilter("ignore")
-        system = system_from_document(doc)
+    system = load_system(doc)
+    show_warnings(system.warnings)
     if doc.get("experiment") is None:
         raise doc.error("has no [experiment] section.", "experiment",
                         "add [experiment] and [[experiment.design]] entries "

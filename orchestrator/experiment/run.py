@@ -11,14 +11,14 @@ them) and writes ``experiment.json``, the tables and the plots (:mod:`.report`, 
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..analysis.sampled import NotLinear, sampled_loop
 from ..case import analysis_case
-from ..simulate import load, simulate
+from ..simulate import simulate
+from ..system import load_system
 from .designs import Applied, apply, continuous_model
 from .identification import Identification, identify_record
 from .stability import Stability, assess
@@ -123,23 +123,21 @@ def run_design(experiment, design, case, supply, prepared, engine: str = "auto")
     stop = experiment.system.start + settings["warmup"] + settings["record"]
     record = ",".join(f'"{name}"' for name in SIGNALS)
     doc = applied.doc.with_overrides([f"simulation.stop={stop!r}", f"record.signals=[{record}]"])
-    with warnings.catch_warnings():  # e.g. the channel's unconnected disturbance input d
-        warnings.simplefilter("ignore")
-        system = load(doc)
+    system = load_system(doc)
     timings["design"] = time.perf_counter() - began
     began = time.perf_counter()
     try:
         loop, why = sampled_loop(system), None
     except NotLinear as exc:
         loop, why = None, str(exc)
-    stability = assess(doc, loop, why, settings, engine)
+    stability = assess(system, loop, why, settings, engine)
     timings["stability"] = time.perf_counter() - began
     result = DesignResult(design, applied, stability, timings=timings)
     if stability.stable is False:
         result.skipped = f"not identified: {stability.verdict}"
         return result
     began = time.perf_counter()
-    run = simulate(system, engine=engine, build=False, raise_errors=False)
+    run = simulate(system, engine=engine, build=False, raise_errors=False, warn=False)
     timings["record"] = time.perf_counter() - began
     if run.error is not None:
         result.skipped = f"not identified: the record failed ({run.summary['error']})"
@@ -198,7 +196,7 @@ def run_experiment(experiment, out=None, *, progress: bool | None = None, plots:
     directory = experiment.doc.output_dir(out)  # before the runs: a bad one costs no simulation
     for name in sorted({c.builtin for c in experiment.system.components.values() if c.builtin}):
         build_component(name)
-    case, supply, prepared = analysis_case(experiment.doc)
+    case, supply, prepared = analysis_case(experiment.system)
     timings = {"setup": time.perf_counter() - began}
     results = []
     bar = tqdm(experiment.designs, unit="design",

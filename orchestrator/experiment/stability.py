@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..simulate import load, simulate
+from ..simulate import simulate
 
 #: The kick of the long run: the hand holds still, the handle starts at 1 m/s (linear loop: the
 #: size only keeps the response far above the loop solver's absolute tolerance, 1e-10).
@@ -141,15 +141,14 @@ def growth_rate(starts, peaks) -> float | None:
     return float(np.polyfit(starts[keep], np.log(peaks[keep]), 1)[0])
 
 
-def long_run(doc, settings: dict, engine: str) -> LongRun:
-    """The kicked free response (:data:`KICK`) of the design's loop over ``settings["long_run"]``
-    seconds from the config's start."""
-    stop = float(doc.get("simulation.start", 0.0)) + settings["long_run"]
-    system = load(doc)
+def long_run(system, settings: dict, engine: str) -> LongRun:
+    """The kicked free response (:data:`KICK`) of the design's loop (a validated
+    :class:`~orchestrator.system.System`) over ``settings["long_run"]`` seconds from the
+    config's start."""
+    stop = float(system.start) + settings["long_run"]
     bound = max(system.divergence_bound, LONG_RUN_BOUND)
-    result = simulate(load(doc.with_overrides([*KICK, f"simulation.stop={stop!r}",
-                                               f"simulation.divergence_bound={bound!r}"])),
-                      engine=engine, build=False, raise_errors=False)
+    kicked = [*KICK, f"simulation.stop={stop!r}", f"simulation.divergence_bound={bound!r}"]
+    result = simulate(system.doc, kicked, engine=engine, build=False, raise_errors=False, warn=False)
     times = result.times - result.times[0] if len(result.times) else result.times
     starts, peaks = envelope(times, result["hsi.xdot_m"])
     duration = float(times[-1]) if len(times) else 0.0
@@ -169,13 +168,13 @@ def _seen(run: LongRun | None) -> str:
     return text + (f", diverging at t = {run.diverged_at:g} s (stopped)" if run.diverged_at is not None else "")
 
 
-def assess(doc, loop, why: str | None, settings: dict, engine: str = "auto") -> Stability:
+def assess(system, loop, why: str | None, settings: dict, engine: str = "auto") -> Stability:
     """The stability of a design's loop (module docstring).
 
     Parameters
     ----------
-    doc : Document
-        The design's config (the long run starts from it).
+    system : System
+        The design's loop, validated (the long run starts from its config).
     loop : SampledLoop or None
         Its sampled loop (:func:`~orchestrator.analysis.sampled.sampled_loop`), None when not
         linear.
@@ -191,7 +190,7 @@ def assess(doc, loop, why: str | None, settings: dict, engine: str = "auto") -> 
     Stability
     """
     if loop is None:
-        run = long_run(doc, settings, engine) if settings["long_run"] > 0 else None
+        run = long_run(system, settings, engine) if settings["long_run"] > 0 else None
         rate = run.growth if run else None
         stable = None if rate is None or abs(rate) < DECIDED else bool(rate < 0)
         word = {None: "no verdict from a long run", True: "stable by a long run alone (not proven)",
@@ -201,7 +200,7 @@ def assess(doc, loop, why: str | None, settings: dict, engine: str = "auto") -> 
     rho = loop.spectral_radius()
     rate = math.log(rho) / loop.h
     near = abs(rho - 1.0) <= settings["near"]
-    run = long_run(doc, settings, engine) if (near or rho > 1.0) and settings["long_run"] > 0 else None
+    run = long_run(system, settings, engine) if (near or rho > 1.0) and settings["long_run"] > 0 else None
     stable = bool(rho < 1.0)
     verdict = (f"{'stable' if stable else 'unstable'}: spectral radius {rho:.6f} (drift modes set "
                f"apart), the slowest mode {'grows' if rate > 0 else 'decays'} as e^({rate:+.4g} t)")

@@ -415,17 +415,14 @@ def _check_against_base(doc: Document, base_path: Path, base: dict, parameters: 
     """Every axis (each of its :meth:`Parameter.samples`) applied to the base config must give
     a valid system config, checked as ``--set`` is: a misspelt path (an unknown instance or
     parameter, ``components.enviroment.b``) or a value the component refuses is an error naming
-    the study file and the parameter, not a study whose points ignore their axis."""
-    import warnings
-
-    from ..system import system_from_document
+    the study file and the parameter, not a study whose points ignore their axis. The base's
+    warnings are shown once (not each point's)."""
+    from ..system import load_system, show_warnings
 
     def validate(data):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            system_from_document(Document(data=data, path=base_path))
+        return load_system(Document(data=data, path=base_path))
 
-    validate(copy.deepcopy(base))  # the base alone: its own errors name its file
+    show_warnings(validate(copy.deepcopy(base)).warnings)  # the base alone: its errors name its file
     for index, parameter in enumerate(parameters):
         for key, value in parameter.samples():
             assignments = parameter.overrides(value)

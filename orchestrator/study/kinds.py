@@ -146,7 +146,7 @@ def evaluate_cost(config, point, seed, options):
 
 def cosim(config, point, seed, options):
     """Co-simulate the point's config and reduce the run to metrics."""
-    from ..simulate import load, simulate
+    from ..simulate import simulate
     from ..transparency import estimate_impedance, multisine_frequencies
 
     out = {}
@@ -154,9 +154,8 @@ def cosim(config, point, seed, options):
     scattering = config.get("components", {}).get("scattering_l", {})
     if design and scattering.get("mode", "generalized") == "generalized":
         config, out["J_design"] = _with_optimum(config, design)
-    system = load(config)
-    result = simulate(system, engine=options.get("engine", "auto"), progress=False, build=False,
-                      raise_errors=False)
+    result = simulate(config, engine=options.get("engine", "auto"), progress=False, build=False,
+                      raise_errors=False, warn=False)
     times = result.times
     force = result[options.get("force", "environment.f_e")]
     channel = result.energy.get("E:channel")
@@ -179,7 +178,7 @@ def cosim(config, point, seed, options):
     frequencies = options.get("impedance_at")
     if frequencies and result.error is None:
         if frequencies == "multisine":
-            frequencies = multisine_frequencies(system.components["human"])
+            frequencies = multisine_frequencies(result.system.components["human"])
         t_from = options.get("t_from", (times[0] + times[-1]) / 2)
         Z = estimate_impedance(times, result["hsi.xdot_m"], result["scattering_l.f_m"],
                                frequencies, t_from)
@@ -307,9 +306,9 @@ def check(study) -> None:
         _case(apply_first_point(study), study.base_path)   # the base must be an analysis case
     if kind == "cosim":
         from ..build import build_component
-        from ..simulate import load
+        from ..system import load_system
 
-        system = load(apply_first_point(study))
+        system = load_system(apply_first_point(study))
         _check_cosim(doc, task, system)
         for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
             build_component(name)    # once here: workers run with build=False
