@@ -28,13 +28,12 @@ from .spec import MODE_PARAMETERS, component_names, depends_for, load_spec, viol
 SIMULATION_KEYS = ("start", "stop", "step", "method", "loop_tolerance", "loop_max_iterations",
                    "divergence_bound", "substeps")
 #: The top-level keys of a system config and the keys of its small tables (grid, optimize and
-#: environment_family are read by orchestrator.case; experiment by orchestrator.experiment,
-#: which checks the keys of each of its ``[[experiment.design]]`` entries; compare by
-#: orchestrator.compare, which checks the keys of each ``[compare.environments.NAME]``; checks, named tables
-#: of assertions, as written by orchestrator.checks_section here, against the system by
-#: orchestrator.checks; limits by
-#: Document.within_limit): a misspelt key is an error, never ignored. All are checked in one
-#: place, :func:`_known_keys`.
+#: environment_family are read by orchestrator.case; checks, named tables of assertions, as
+#: written by orchestrator.checks_section here, against the system by orchestrator.checks;
+#: limits by Document.within_limit): a misspelt key is an error, never ignored, checked in
+#: :func:`_known_keys`. ``[experiment]`` and ``[compare]`` are read by the commands of those
+#: names, which declare and check their keys where they read them
+#: (orchestrator.experiment.definition, orchestrator.compare.definition: no part of a run).
 TOP_LEVEL_KEYS = ("simulation", "components", "connections", "record", "output", "export", "grid",
                   "optimize", "environment_family", "experiment", "compare", "checks", "limits")
 #: The size of the work a config may ask for, refused before any of it is done; a config lifts
@@ -49,10 +48,6 @@ TABLE_KEYS = {"record": ("signals",), "output": ("dir",), "export": ("inputs", "
               "grid": ("kind", "w_min", "w_max", "n"),
               "optimize": ("class", "bounds", "b_max", "seed", "swarm", "iterations", "restarts"),
               "environment_family": ("parameter", "spread", "n"),
-              "experiment": ("warmup", "record", "long_run", "near", "force", "n_starts", "seed",
-                             "design"),
-              "compare": ("environments", "designs", "bounds", "jitter", "seeds", "delays", "long_run",
-                          "near"),
               "limits": tuple(LIMITS)}
 #: The keys of the small tables a check's ``over`` may vary (not ``[output]``: no part of a run).
 VARIABLE_TABLES = {"simulation": SIMULATION_KEYS, **{k: v for k, v in TABLE_KEYS.items() if k != "output"}}
@@ -896,7 +891,8 @@ def _known_keys(doc: Document) -> None:
     doc.check_keys("", doc.data, TOP_LEVEL_KEYS)
     for table, allowed in TABLE_KEYS.items():
         doc.table(table, allowed)
-    doc.table("checks")  # a table (of check tables); orchestrator.checks reads the rest
+    for table in ("checks", "experiment", "compare"):  # tables: their readers check the rest
+        doc.table(table)
 
 
 def _validate(doc: Document) -> System:

@@ -1,7 +1,7 @@
 """What a comparison config asks for: the ``[compare]`` table, its loops (environments) and designs.
 
 A comparison config is a system config (validated as ``telecosim run`` validates it) with an
-optional ``[compare]`` table (its keys: :data:`orchestrator.system.TABLE_KEYS`)::
+optional ``[compare]`` table (its keys: :data:`KEYS`, checked here)::
 
     designs   the designs, in the table's order (default: all of :data:`DESIGNS`)
     bounds    "signed" (default) or "nonneg": the bounds of B of the symmetric optimum and the
@@ -54,6 +54,9 @@ DESIGNS = {
 #: ``[compare]`` defaults.
 DEFAULTS = {"bounds": "signed", "jitter": 3e-3, "seeds": (1, 2, 3, 4), "delays": (0.0, 0.05, 0.1, 0.2),
             "long_run": 60.0, "near": 1e-3}
+#: The keys of ``[compare]``: its loops, its designs and the settings (any other is refused,
+#: naming file, line and fix).
+KEYS = ("environments", "designs", *DEFAULTS)
 #: The keys of a ``[compare.environments.NAME]`` entry.
 ENVIRONMENT_KEYS = ("config", "set")
 #: The instances a compared loop must have (named as in the shipped loops).
@@ -134,6 +137,7 @@ class Comparison:
 
 
 def _settings(doc: Document) -> dict:
+    doc.table("compare", KEYS)
     out = dict(DEFAULTS)
     out["bounds"] = doc.choice("compare.bounds", BOUNDS[::-1], out["bounds"])
     out["jitter"] = doc.number("compare.jitter", out["jitter"], minimum=0.0)

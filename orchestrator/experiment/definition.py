@@ -1,7 +1,7 @@
 """What an experiment config asks for: the ``[experiment]`` section, its designs and the excitation.
 
 An experiment config is a system config (validated as ``telecosim run`` validates it) with an
-``[experiment]`` table (its keys: :data:`orchestrator.system.TABLE_KEYS`) and one
+``[experiment]`` table (its keys: :data:`KEYS`, checked here) and one
 ``[[experiment.design]]`` entry per design, each a ``name`` and a ``recipe`` with the keys of
 that recipe (:data:`RECIPES`, checked here). The excitation is the ``human`` instance's
 profile: ``multisine_grid`` (lines on the FFT grid of the record: the FRF is exact) or
@@ -43,6 +43,9 @@ FORCES = {"f_m": "hsi.f_m", "f_h": "hsi.f_h", "f_sensor": "hsi.f_sensor"}
 #: ``|rho - 1|`` is "near the boundary", the force identified, the nonlinear fit's starts and seed.
 DEFAULTS = {"warmup": 2.0, "record": 10.0, "long_run": 60.0, "near": 1e-3, "force": "f_m",
             "n_starts": 8, "seed": 0}
+#: The keys of ``[experiment]``: its settings and the ``[[experiment.design]]`` entries (any
+#: other is refused, naming file, line and fix).
+KEYS = (*DEFAULTS, "design")
 
 #: The instances an experiment reads (named as in the shipped loops).
 INSTANCES = ("human", "hsi", "scattering_l", "channel", "scattering_r", "environment")
@@ -194,6 +197,7 @@ def _designs(doc: Document, names) -> tuple:
 
 
 def _settings(doc: Document) -> dict:
+    doc.table("experiment", KEYS)
     out = dict(DEFAULTS)
     for name in ("warmup", "long_run"):
         out[name] = doc.number(f"experiment.{name}", out[name], minimum=0.0)
