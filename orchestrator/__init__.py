@@ -12,7 +12,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
    ``Z_h``, IF-OFP indices, cost ``J``), :mod:`.optimize` (the search for ``B``),
    :mod:`.identify` (impedances from recorded signals).
 3. **co-simulation**: :mod:`.system` (a validated config), :mod:`.checks_section` (its
-   ``[checks]``, read with it), :mod:`.plan` (what the masters
+   ``[checks]``, read with it), :mod:`.export_section` (its ``[export]``, the system FMU's
+   interface, read with it), :mod:`.plan` (what the masters
    execute), :mod:`.master` and :mod:`.engine` (Python and compiled masters),
    :mod:`.engines`, :mod:`.results`, :mod:`.simulate` (the API), :mod:`.transparency`.
 4. **applications**: :mod:`.case` (a config as an analysis case), :mod:`.validate`,
@@ -31,8 +32,8 @@ __version__ = "0.1.0"
 LAYERS = (
     ("paths", "config", "outputs", "spec", "fmu", "graph"),
     ("build", "analysis", "optimize", "identify"),
-    ("system", "checks_section", "plan", "master", "engine", "engines", "results", "simulate",
-     "transparency"),
+    ("system", "checks_section", "export_section", "plan", "master", "engine", "engines", "results",
+     "simulate", "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "showcase",
      "verdict", "stability_map"),
     ("cli", "__main__"),

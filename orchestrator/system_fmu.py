@@ -17,7 +17,7 @@ are solved inside it by the same Newton iteration (``engine.c``), bit for bit. T
 - ``modelDescription.xml`` (:func:`orchestrator.spec.model_description` of the generated spec)
   and ``sources/`` (with ``build.sh``).
 
-The interface is the config's ``[export]`` table (:class:`orchestrator.system.Export`): its
+The interface is the config's ``[export]`` table (:class:`orchestrator.export_section.Export`): its
 free inputs (default: every unconnected Real input), its outputs (default: the recorded
 signals) and the parameters it exposes (default: none; a parameter can set several instances'
 parameters at once, e.g. the shared ``M`` of a scattering pair). The FMU runs at the config's
