@@ -197,8 +197,6 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
     BuildError
         When a component's FMU needs a rebuild that fails.
     """
-    from .build import build_component
-
     system = load_system(config, overrides)
     if system.fast_groups:
         raise system.doc.error(
@@ -210,8 +208,39 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
             "the single-rate system.")
     target = Path(target)
     refuse_replacing_archive(target, SSD_NAME, TELECOSIM_NS.encode(), force, system.doc.path)
-    resources, by_path, sources = {}, {}, {}  # archive name -> file; file -> archive name;
-    for comp in system.components.values():  # instance -> archive name
+    resources, sources = _resources(system)
+    units = {}
+    for path in resources.values():
+        units.update(_units_of(path))
+    title = system.doc.path.stem if system.doc.path else "system"
+    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={k: NS[k] for k in ("ssd", "ssc")},
+                         version="1.0", name=title, generationTool="telecosim")
+    ssd_system = etree.SubElement(root, _q("ssd", "System"), name=title)
+    ssv_files, enumerations, used_units = _elements(ssd_system, system, sources, units, inline)
+    if system.connections:
+        connections = etree.SubElement(ssd_system, _q("ssd", "Connections"))
+        for c in system.connections:
+            etree.SubElement(connections, _q("ssd", "Connection"), startElement=c.source[0],
+                             startConnector=c.source[1], endElement=c.target[0], endConnector=c.target[1])
+    _oms_annotation(ssd_system, system)
+    loops = loop_warning(system)
+    if loops:
+        ssd_system.set("description", loops)
+    _enumerations_and_units(root, enumerations, {name: units[name] for name in used_units})
+    _default_experiment(root, system)
+    _write(target, root, ssv_files, resources)
+    show_warnings(system.warnings + _export_warnings(system, loops))
+    return target
+
+
+def _resources(system) -> tuple:
+    """The FMU files of the package, ``{archive name: file}`` (an FMU that several instances
+    share once), and each instance's archive name, ``{instance: archive name}``; the shipped
+    components' FMUs are built first where their sources changed."""
+    from .build import build_component
+
+    resources, by_path, sources = {}, {}, {}  # archive name -> file; file -> archive name
+    for comp in system.components.values():
         path = build_component(comp.builtin).fmu if comp.builtin else comp.path
         key = Path(path).resolve()
         if key not in by_path:
@@ -222,18 +251,15 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
             by_path[key] = f"resources/{name}"
             resources[by_path[key]] = key
         sources[comp.name] = by_path[key]
-    units = {}
-    for path in resources.values():
-        units.update(_units_of(path))
-    title = system.doc.path.stem if system.doc.path else "system"
+    return resources, sources
 
-    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={k: NS[k] for k in ("ssd", "ssc")},
-                         version="1.0", name=title, generationTool="telecosim")
-    ssd_system = etree.SubElement(root, _q("ssd", "System"), name=title)
+
+def _elements(ssd_system, system, sources: dict, units: dict, inline: bool) -> tuple:
+    """The SSD's ``Elements``: one ``Component`` per instance, its connectors and parameter
+    bindings (inline, or one ``.ssv`` file each). Returns the ``.ssv`` files ``{archive name:
+    ParameterSet}``, the enumerations ``{type name: items}`` and the units the connectors use."""
     elements = etree.SubElement(ssd_system, _q("ssd", "Elements"))
-    ssv_files = {}
-    used_units = set()
-    enumerations = {}
+    ssv_files, enumerations, used_units = {}, {}, set()
     for comp in system.components.values():
         element = etree.SubElement(elements, _q("ssd", "Component"), name=comp.name, type=FMU_TYPE,
                                    source=sources[comp.name])
@@ -259,34 +285,42 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
                 etree.SubElement(bindings, _q("ssd", "ParameterBinding"), type=PARAMETER_SET_TYPE,
                                  source=name)
                 ssv_files[name] = _parameter_set(comp.name, comp, _q("ssv", "ParameterSet"))
-    if system.connections:
-        connections = etree.SubElement(ssd_system, _q("ssd", "Connections"))
-        for c in system.connections:
-            etree.SubElement(connections, _q("ssd", "Connection"), startElement=c.source[0],
-                             startConnector=c.source[1], endElement=c.target[0], endConnector=c.target[1])
-    _oms_annotation(ssd_system, system)
-    warned = list(system.warnings)
-    warning = loop_warning(system)
-    if warning:
-        ssd_system.set("description", warning)
-        warned.append(f"{system.doc.path or '<config>'}: {warning}")
+    return ssv_files, enumerations, used_units
+
+
+def _export_warnings(system, loops: str | None) -> list:
+    """What an SSP of ``system`` asks of the importing master or loses, beside the system's own
+    warnings: its algebraic loops (``loops``, :func:`loop_warning`), the String parameters
+    OMSimulator ignores."""
+    where = system.doc.path or "<config>"
+    warned = [f"{where}: {loops}"] if loops else []
     strings = [f"{c.name}.{p}" for c in system.components.values() for p, v in c.values.items()
                if c.interface.ports[p].type == "String"]
     if strings:
-        warned.append(f"{system.doc.path or '<config>'}: the String parameter(s) {', '.join(strings)} "
-                      "are bound in the SSP, but OMSimulator ignores String parameter values "
-                      "(docs/interop.md).")
+        warned.append(f"{where}: the String parameter(s) {', '.join(strings)} are bound in the SSP, "
+                      "but OMSimulator ignores String parameter values (docs/interop.md).")
+    return warned
+
+
+def _enumerations_and_units(root, enumerations: dict, units: dict) -> None:
+    """The SSD's ``Enumerations`` (``{type name: items}``) and ``Units`` (``{name: BaseUnit
+    attributes}``), each sorted by name, where there are any."""
     if enumerations:
         holder = etree.SubElement(root, _q("ssd", "Enumerations"))
         for name, items in sorted(enumerations.items()):
             enumeration = etree.SubElement(holder, _q("ssc", "Enumeration"), name=name)
             for item, value, _ in items:
                 etree.SubElement(enumeration, _q("ssc", "Item"), name=item, value=str(value))
-    if used_units:
+    if units:
         units_element = etree.SubElement(root, _q("ssd", "Units"))
-        for name in sorted(used_units):
+        for name in sorted(units):
             unit = etree.SubElement(units_element, _q("ssc", "Unit"), name=name)
             etree.SubElement(unit, _q("ssc", "BaseUnit"), **units[name])
+
+
+def _default_experiment(root, system) -> None:
+    """The SSD's ``DefaultExperiment``: start, stop, and telecosim's annotation (the step and
+    what of the config the SSD does not carry, :func:`_extra`) that import-ssp reads back."""
     experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"),
                                   startTime=repr(float(system.start)), stopTime=repr(float(system.stop)))
     annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
@@ -295,6 +329,10 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
                              step=repr(float(system.step)))
     extra.text = etree.CDATA(tomlkit.dumps(_extra(system.doc.data)))
 
+
+def _write(target: Path, root, ssv_files: dict, resources: dict) -> None:
+    """The package: the SSD, the ``.ssv`` files and the FMUs, written to ``target.part`` and
+    moved over ``target`` whole."""
     target.parent.mkdir(parents=True, exist_ok=True)
     partial = target.with_name(target.name + ".part")
     partial.unlink(missing_ok=True)  # (a link planted there: removed, its target untouched)
@@ -305,8 +343,6 @@ def export_ssp(config, target, overrides=(), *, inline: bool = False, force: boo
         for name, path in sorted(resources.items()):
             archive.write(path, name)
     partial.replace(target)
-    show_warnings(warned)
-    return target
 
 
 def _xml(root) -> bytes:
