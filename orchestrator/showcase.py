@@ -127,8 +127,8 @@ def designs(config, overrides=()) -> tuple:
     from .config import load_document
 
     doc = load_document(config, overrides)
-    case, Pe, prepared = analysis_case(doc)
     system = load_system(doc)
+    case, Pe, prepared = analysis_case(system)
     try:
         cut = sides(system)
     except (CertificateError, NotLinear):

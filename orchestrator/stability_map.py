@@ -194,10 +194,10 @@ def _plane(system: System, M, axis: str, values, delays) -> Plane:
     return Plane(axis, tuple(values), tuple(delays), points, certificates, tuple(steps))
 
 
-def _designs(doc: Document, notes: list) -> list:
+def _designs(system: System, notes: list) -> list:
     """``(name, overrides)`` of :data:`DESIGNS` for the config (the family left out, with a
     note, when ``delta_e < 0``)."""
-    case, _, _ = analysis_case(doc)
+    case, Pe, prepared = analysis_case(system)
     optimum = case.optimum()
     out = [("config", ()), ("optimum", tuple(design_overrides(design_values(optimum.B, optimum.theta))))]
     try:
@@ -208,8 +208,7 @@ def _designs(doc: Document, notes: list) -> list:
     b = case.wave_optimum().b
     out.append(("wave_optimum", tuple(design_overrides({"mode": "wave", "b": float(b)}))))
     try:  # the designs of --certify sampled, for the config's own loop
-        cut = sides(load_system(doc))
-        _, Pe, prepared = analysis_case(doc)
+        cut = sides(system)
         supply = (-float(Pe[0, 0]), -float(Pe[1, 1]))
         opt = case.optimize
         for name, cls in (("sampled", opt["class"]), ("free", "free")):
@@ -271,7 +270,7 @@ def stability_map(doc: Document, delays=DELAYS, rates=RATES, masses=MASSES, desi
     if scheme == "trapezoid":
         notes.append('hsi.scheme = "trapezoid" is the implicit idealisation no device has; the physical '
                      'device is --set components.hsi.scheme="zoh" (docs/components.md)')
-    chosen = [(n, o) for n, o in _designs(doc, notes) if designs is None or n in designs]
+    chosen = [(n, o) for n, o in _designs(base, notes) if designs is None or n in designs]
     out = StabilityMap(str(doc.path or "<config>"), float(base.step), float(base.components["hsi"].value("m_d")),
                        scheme, [], notes)
     with threadpool_limits(BLAS_THREADS):
