@@ -23,9 +23,7 @@ def write(tmp_path, text, name="system.toml"):
 def error_of(tmp_path, text, overrides=()):
     path = write(tmp_path, text)
     with pytest.raises(ConfigError) as info:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConfigWarning)
-            load_system(path, overrides)
+        load_system(path, overrides)
     err = info.value
     assert str(path) in str(err) and err.fix, str(err)
     return err

@@ -5,7 +5,6 @@ iterations, same IEEE arithmetic. So every comparison here is exact (``tobytes``
 tolerance zero), never approximate.
 """
 
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ from orchestrator.engine import library, run_plan
 from orchestrator.master import run as python_run
 from orchestrator.plan import LoopError, SignalError
 from orchestrator.plan import make_plan
-from orchestrator.system import ConfigWarning, load_system
+from orchestrator.system import load_system
 from orchestrator.paths import CONFIGS_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,9 +25,7 @@ EYE_SINGLE_RATE = ROOT / "tests" / "data" / "eye_single_rate.toml"
 
 
 def plan_of(config, *overrides):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        return make_plan(load_system(config, overrides))
+    return make_plan(load_system(config, overrides))
 
 
 def run_with(plan, runner, **kwargs):

@@ -46,9 +46,7 @@ def faulty_config(tmp_path, faulty, **parameters):
 
 def both(config, *overrides):
     """The traces of the Python and the compiled master for the same plan."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        plan = make_plan(load_system(config, overrides))
+    plan = make_plan(load_system(config, overrides))
     traces = []
     for runner in (python_run, run_plan):
         plan.instantiate()
@@ -128,9 +126,7 @@ def test_a_value_about_to_be_set_is_checked_too(fmus):
     naming the input it was to be written to."""
     from orchestrator.plan import SolveLoop
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        plan = make_plan(load_system(CONFIGS_DIR / "msd.toml"))
+    plan = make_plan(load_system(CONFIGS_DIR / "msd.toml"))
     loop = next(op for op in plan.point if isinstance(op, SolveLoop))
     plan.initial[loop.unknowns[0]] = 1e300
     traces = []
@@ -206,9 +202,7 @@ class _InterruptAfter:
 def test_an_interrupt_keeps_the_rows_in_both_masters(fmus, monkeypatch):
     from orchestrator import engine
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        plan = make_plan(load_system(CONFIGS_DIR / "msd.toml", ["simulation.stop=1.0"]))
+    plan = make_plan(load_system(CONFIGS_DIR / "msd.toml", ["simulation.stop=1.0"]))
     plan.instantiate()
     try:  # Python master: Ctrl-C during the 300th step of the environment
         slave = plan.instances[-1].slave

@@ -23,9 +23,7 @@ SHORT = ["simulation.stop=0.3"]
 
 
 def plan_of(config, overrides):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        return make_plan(load_system(config, overrides))
+    return make_plan(load_system(config, overrides))
 
 
 def run_with(plan, runner):
@@ -204,9 +202,7 @@ def test_the_sampled_loop_reproduces_a_multirate_cosimulation(fmus, overrides):
     from orchestrator.analysis.sampled import sampled_loop
 
     overrides = [*SHORT, *FAST, *SINE, *overrides]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        loop = sampled_loop(load_system(EYE, overrides))
+    loop = sampled_loop(load_system(EYE, overrides))
     record = ",".join(f'"{name}"' for name in loop.output_names)
     result = simulate(EYE, [*overrides, f"record.signals=[{record}]"], progress=False)
     model = loop.simulate(sine_inputs(loop, result["time"]))
@@ -214,9 +210,7 @@ def test_the_sampled_loop_reproduces_a_multirate_cosimulation(fmus, overrides):
         reference = result[name]
         assert np.max(np.abs(model[:, j] - reference)) <= 1e-9 * np.max(np.abs(reference)), name
     # and the single-rate model does not (the substeps change the loop by more than that)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        single = sampled_loop(load_system(EYE, [*SHORT, *SINE, *overrides[len(SHORT) + len(FAST) + len(SINE):]]))
+    single = sampled_loop(load_system(EYE, [*SHORT, *SINE, *overrides[len(SHORT) + len(FAST) + len(SINE):]]))
     if not overrides[-1].startswith("simulation.substeps"):
         other = single.simulate(sine_inputs(single, result["time"]))
         column = loop.output_names.index("hsi.xdot_m")
@@ -261,9 +255,7 @@ def test_the_device_under_a_held_force_converges_to_the_continuous_hand_at_first
                                  "hsi": {"fmu": "HSI", "scheme": "zoh"}},
                   "connections": ["human.f_h -> hsi.f_h", "hsi.x_m -> human.x_m",
                                   "hsi.xdot_m -> human.xdot_m"]}
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConfigWarning)  # hsi.f_m unconnected: the held input
-            loop = sampled_loop(load_system(config))
+        loop = sampled_loop(load_system(config))
         assert loop.state_names == ["hsi.x_handle", "hsi.xdot_handle"]
         held = loop.B[:, [loop.input_names.index("hsi.f_m")]]
         errors.append(np.linalg.norm(loop.A - phi) + np.linalg.norm(held - gamma) / h)
@@ -281,9 +273,7 @@ def test_the_loops_spectral_radius_converges_to_that_of_the_continuous_hand():
     rest = {"simulation": doc.data["simulation"],
             "components": {k: v for k, v in doc.data["components"].items() if k not in ("human", "hsi")},
             "connections": [c for c in doc.data["connections"] if "human" not in c and "hsi" not in c]}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)  # scattering_l.xdot_m: the loop's input
-        side = sampled_loop(load_system(rest))
+    side = sampled_loop(load_system(rest))
     i, o = side.input_names.index("scattering_l.xdot_m"), side.output_names.index("scattering_l.f_m")
     phi, gamma = continuous_hand(side.h)
     velocity = np.array([[0.0, 1.0]])  # xdot_m at t_k: the device's state (zoh)
@@ -295,11 +285,9 @@ def test_the_loops_spectral_radius_converges_to_that_of_the_continuous_hand():
     reference = np.max(np.abs(eigenvalues[~drift]))
     errors = []
     for n in ORDERS:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConfigWarning)
-            loop = sampled_loop(load_system(EYE, ['components.hsi.scheme="zoh"',
-                                                  f"simulation.substeps.human={n}",
-                                                  f"simulation.substeps.hsi={n}"]))
+        loop = sampled_loop(load_system(EYE, ['components.hsi.scheme="zoh"',
+                                              f"simulation.substeps.human={n}",
+                                              f"simulation.substeps.hsi={n}"]))
         errors.append(loop.spectral_radius() - reference)
     assert errors[-1] > 0 and errors[-1] < 2e-6  # (observed 1.85e-6; 3.9e-5 at n = 1)
     assert_first_order(errors)

@@ -3,7 +3,6 @@
 command, and in agreement with the FMU's own checks (``model_setup``; ``fmi2SetInteger`` for an
 Enumeration)."""
 
-import warnings
 from pathlib import Path
 
 import pytest
@@ -13,7 +12,7 @@ from orchestrator.cli import main
 from orchestrator.config import ConfigError
 from orchestrator.fmu import Fmu
 from orchestrator.spec import component_names, load_spec
-from orchestrator.system import ConfigWarning, load_system
+from orchestrator.system import load_system
 
 BASE = Path(__file__).parent / "data" / "loop.toml"
 
@@ -115,8 +114,6 @@ def test_the_bounds_reach_the_model_description_and_bind_a_user_fmu(fmu, tmp_pat
     text = BASE.read_text().replace('fmu = "HSI"', f'fmu = "{fmu("HSI")}"')
     config = tmp_path / "user.toml"
     config.write_text(text)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        load_system(config)
-        with pytest.raises(ConfigError, match="b_d of HSI must be >= 0"):
-            load_system(config, ["components.hsi.b_d=-1.0"])
+    load_system(config)
+    with pytest.raises(ConfigError, match="b_d of HSI must be >= 0"):
+        load_system(config, ["components.hsi.b_d=-1.0"])

@@ -31,9 +31,7 @@ EYE = ROOT / "tests" / "data" / "eye_single_rate.toml"
 
 
 def system(path, *overrides):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        return load_system(path, overrides)
+    return load_system(path, overrides)
 
 
 def summary(sys_):

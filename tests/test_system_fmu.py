@@ -202,10 +202,8 @@ def _write(tmp_path, extra: str):
     ('[export.parameters]\n"hsi.xdot_m" = "channel.T1"\n', "names two variables"),
 ])
 def test_a_bad_export_table_is_a_config_error(tmp_path, extra, message):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        with pytest.raises(ConfigError, match=message):
-            load_system(_write(tmp_path, extra))
+    with pytest.raises(ConfigError, match=message):
+        load_system(_write(tmp_path, extra))
 
 
 @pytest.mark.slow
