@@ -317,12 +317,12 @@ def test_ctrl_c_during_run_writes_the_rows_and_exits_130(fmus, tmp_path):
 def test_ctrl_c_while_a_command_sets_up_exits_130(monkeypatch, tmp_path):
     """A Ctrl-C before the run loop (here: while the config loads) is an interrupt like any
     other: exit 130 and one line, not click's "Aborted!" with exit status 1."""
-    from orchestrator import simulate as api
+    from orchestrator import system as api
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(api, "load", interrupted)
+    monkeypatch.setattr(api, "load_system", interrupted)
     result = CliRunner().invoke(main, ["run", str(CONFIGS_DIR / "msd.toml"), "--out",
                                        str(tmp_path / "out"), "--no-plots"])
     assert result.exit_code == 130 and result.output.strip() == "interrupted", result.output
