@@ -12,7 +12,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
    ``Z_h``, IF-OFP indices, cost ``J``), :mod:`.optimize` (the search for ``B``),
    :mod:`.identify` (impedances from recorded signals).
 3. **co-simulation**: :mod:`.system` (a validated config), :mod:`.checks_section` (its
-   ``[checks]``, read with it), :mod:`.plan` (what the masters
+   ``[checks]``, read with it), :mod:`.export_section` (its ``[export]``, the system FMU's
+   interface, read with it), :mod:`.plan` (what the masters
    execute), :mod:`.master` and :mod:`.engine` (Python and compiled masters),
    :mod:`.master_choice` (which of the two runs, by ``--engine``), :mod:`.results`,
    :mod:`.simulate` (the API), :mod:`.transparency`.
@@ -34,8 +35,8 @@ __version__ = "0.1.0"
 LAYERS = (
     ("paths", "config", "outputs", "spec", "fmu", "graph", "timing"),
     ("build", "analysis", "optimize", "identify"),
-    ("system", "checks_section", "plan", "master", "engine", "master_choice", "results", "simulate",
-     "transparency"),
+    ("system", "checks_section", "export_section", "plan", "master", "engine", "master_choice",
+     "results", "simulate", "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "design",
      "showcase", "verdict", "stability_map", "deploy"),
     ("cli", "__main__"),

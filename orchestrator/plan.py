@@ -166,14 +166,13 @@ The reference implementation is :mod:`orchestrator.master`.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from .graph import feedthrough_graph, is_loop, strongly_connected, tear
-from .system import DIVERGENCE_BOUND, ConfigWarning  # noqa: F401 (DIVERGENCE_BOUND: "Faults")
+from .system import DIVERGENCE_BOUND  # noqa: F401 (DIVERGENCE_BOUND: "Faults")
 
 # Newton settings shared by both masters (see "Loops" above).
 PERTURBATION = 1e-6
@@ -425,7 +424,7 @@ class Plan:
     step: float
     n_steps: int
     divergence_bound: float = DIVERGENCE_BOUND
-    warnings: list = field(default_factory=list)  # what make_plan warned about (summary.json)
+    warnings: list = field(default_factory=list)  # what the plan warns about (summary.json; shown by a top call)
     groups: list = field(default_factory=list)  # of FastGroup, stepped after do_step
 
     @property
@@ -693,8 +692,6 @@ def make_plan(system) -> Plan:
     groups = _fast_groups(system, layout)
     record = _record_slots(system, layout)
     fast = {i for g in groups for i in g.do_step}
-    for message in warned:
-        warnings.warn(message, ConfigWarning, stacklevel=2)
     return Plan(instances=_instances(system), slot_names=layout.names,
                 initial=np.array(layout.initial, dtype=np.float64), point=point,
                 do_step=tuple(i for i in range(len(system.components)) if i not in fast),

@@ -26,7 +26,6 @@ import dataclasses
 import json
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,7 +38,7 @@ from .case import analysis_case
 from .config import ConfigError, Document
 from .optimize.sampled import NoSampledDesign, sampled_optimum
 from .optimize import design_overrides, design_values
-from .system import System, system_from_document
+from .system import System, load_system, show_warnings
 
 #: Default round-trip delays (steps): every one up to 7 (the shortest delays fail first on a
 #: sampled device), then about log-spaced to 200.
@@ -198,10 +197,10 @@ def _plane(system: System, M, axis: str, values, delays) -> Plane:
     return Plane(axis, tuple(values), tuple(delays), points, certificates, tuple(steps))
 
 
-def _designs(doc: Document, notes: list) -> list:
+def _designs(system: System, notes: list) -> list:
     """``(name, overrides)`` of :data:`DESIGNS` for the config (the family left out, with a
     note, when ``delta_e < 0``)."""
-    case, _, _ = analysis_case(doc)
+    case, Pe, prepared = analysis_case(system)
     optimum = case.optimum()
     out = [("config", ()), ("optimum", tuple(design_overrides(design_values(optimum.B, optimum.theta))))]
     try:
@@ -212,8 +211,7 @@ def _designs(doc: Document, notes: list) -> list:
     b = case.wave_optimum().b
     out.append(("wave_optimum", tuple(design_overrides({"mode": "wave", "b": float(b)}))))
     try:  # the designs of --certify sampled, for the config's own loop
-        cut = sides(system_from_document(doc))
-        _, Pe, prepared = analysis_case(doc)
+        cut = sides(system)
         supply = (-float(Pe[0, 0]), -float(Pe[1, 1]))
         opt = case.optimize
         for name, cls in (("sampled", opt["class"]), ("free", "free")):
@@ -225,12 +223,6 @@ def _designs(doc: Document, notes: list) -> list:
     except (CertificateError, NotLinear) as exc:
         notes.append(f"no sampled designs: {exc}")
     return out
-
-
-def _validated(doc: Document) -> System:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)
 
 
 def check_axes(delays, rates, masses) -> None:
@@ -273,19 +265,20 @@ def stability_map(doc: Document, delays=DELAYS, rates=RATES, masses=MASSES, desi
 
     check_axes(delays, rates, masses)
     start = time.perf_counter()
-    base = _validated(doc)
+    base = load_system(doc)
+    show_warnings(base.warnings)
     _check_loop(doc, base)
     notes = []
     scheme = base.components["hsi"].choice("scheme")
     if scheme == "trapezoid":
         notes.append('hsi.scheme = "trapezoid" is the implicit idealisation no device has; the physical '
                      'device is --set components.hsi.scheme="zoh" (docs/components.md)')
-    chosen = [(n, o) for n, o in _designs(doc, notes) if designs is None or n in designs]
+    chosen = [(n, o) for n, o in _designs(base, notes) if designs is None or n in designs]
     out = StabilityMap(str(doc.path or "<config>"), float(base.step), float(base.components["hsi"].value("m_d")),
                        scheme, [], notes)
     with threadpool_limits(BLAS_THREADS):
         for name, overrides in chosen:
-            system = _validated(doc.with_overrides(overrides))
+            system = load_system(doc, overrides)
             try:
                 M = _scattering_matrix(system.components["scattering_l"])
                 certificate = certify(M, sides(system))

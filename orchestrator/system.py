@@ -1,15 +1,18 @@
 """A system config, validated: instances, their FMU interfaces, parameter values, connections.
 
-:func:`load_system` reads a system config (TOML, see ``docs/orchestrator.md``) and checks it
-completely before anything runs; every mistake is a :class:`~orchestrator.config.ConfigError`
-naming the file, the key (and line) and the fix. :func:`orchestrator.plan.make_plan` turns
-the resulting :class:`System` into what the masters execute.
+:func:`load_system` reads a system config (TOML, see ``docs/orchestrator.md``; or a dict or a
+:class:`~orchestrator.config.Document`) and checks it completely before anything runs; every
+mistake is a :class:`~orchestrator.config.ConfigError` naming the file, the key (and line) and
+the fix. What runs but probably not as meant is a warning, kept as data in
+``System.warnings`` (a top call shows them once, :func:`show_warnings`).
+:func:`orchestrator.plan.make_plan` turns the resulting :class:`System` into what the masters
+execute.
 """
 
 from __future__ import annotations
 
 import functools
-
+import json
 import math
 import re
 import warnings
@@ -17,7 +20,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from .checks_section import read_checks
-from .config import ConfigError, Document, load_document
+from .export_section import Export, left_out_warning, read_export
+from .config import ConfigError, Document, apply_overrides, load_document
 from .graph import scattering_pairs
 from .paths import fmus_dir
 from .spec import MODE_PARAMETERS, component_names, depends_for, load_spec, violation
@@ -30,13 +34,12 @@ REALTIME_KEYS = ("speed", "max_lateness")
 #: noticed within that.
 MIN_SPEED = 1e-3
 #: The top-level keys of a system config and the keys of its small tables (grid, optimize and
-#: environment_family are read by orchestrator.case; experiment by orchestrator.experiment,
-#: which checks the keys of each of its ``[[experiment.design]]`` entries; compare by
-#: orchestrator.compare, which checks the keys of each ``[compare.environments.NAME]``; checks, named tables
-#: of assertions, as written by orchestrator.checks_section here, against the system by
-#: orchestrator.checks; limits by
-#: Document.within_limit): a misspelt key is an error, never ignored. All are checked in one
-#: place, :func:`_known_keys`.
+#: environment_family are read by orchestrator.case; checks, named tables of assertions, as
+#: written by orchestrator.checks_section here, against the system by orchestrator.checks;
+#: limits by Document.within_limit): a misspelt key is an error, never ignored, checked in
+#: :func:`_known_keys`. ``[experiment]`` and ``[compare]`` are read by the commands of those
+#: names, which declare and check their keys where they read them
+#: (orchestrator.experiment.definition, orchestrator.compare.definition: no part of a run).
 TOP_LEVEL_KEYS = ("simulation", "components", "connections", "record", "output", "export", "grid",
                   "optimize", "environment_family", "experiment", "compare", "checks", "limits")
 #: The size of the work a config may ask for, refused before any of it is done; a config lifts
@@ -51,10 +54,6 @@ TABLE_KEYS = {"record": ("signals",), "output": ("dir",), "export": ("inputs", "
               "grid": ("kind", "w_min", "w_max", "n"),
               "optimize": ("class", "bounds", "b_max", "seed", "swarm", "iterations", "restarts"),
               "environment_family": ("parameter", "spread", "n"),
-              "experiment": ("warmup", "record", "long_run", "near", "force", "n_starts", "seed",
-                             "design"),
-              "compare": ("environments", "designs", "bounds", "jitter", "seeds", "delays", "long_run",
-                          "near"),
               "limits": tuple(LIMITS)}
 #: The keys of the small tables a check's ``over`` may vary (not ``[output]``: no part of a run).
 VARIABLE_TABLES = {"simulation": SIMULATION_KEYS, **{k: v for k, v in TABLE_KEYS.items() if k != "output"}}
@@ -76,12 +75,20 @@ MAX_LOOP_ITERATIONS = 10_000
 #: An FMI 2.0 Integer is a C int (fmi2Integer): a config value outside this range cannot be set.
 INTEGER_RANGE = (-2**31, 2**31 - 1)
 CONNECTION_RE = re.compile(r"^\s*([A-Za-z_]\w*)\.(\w+)\s*->\s*([A-Za-z_]\w*)\.(\w+)\s*$")
-# a name of the system FMU's variables ([export]): "T1", "channel.T1"
-EXPORT_NAME_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
 
 
 class ConfigWarning(UserWarning):
     """A config that runs but probably not as meant (e.g. an unconnected input)."""
+
+
+def show_warnings(messages) -> None:
+    """Show a config's warnings (``System.warnings``, ``Plan.warnings``, an export's), each
+    message once, as :class:`ConfigWarning` s: the one place that issues them. Only a top call
+    shows them (:func:`orchestrator.simulate.simulate`, the exports, a command); whatever it
+    calls keeps them as data. The CLI prints each as one ``warning:`` line
+    (:func:`orchestrator.cli.common.user_errors`)."""
+    for message in dict.fromkeys(messages):
+        warnings.warn(message, ConfigWarning, stacklevel=3)
 
 
 @dataclass(frozen=True)
@@ -172,36 +179,6 @@ class Connection:
 
 
 @dataclass(frozen=True)
-class ExportPort:
-    """One variable of the system FMU (``[export]``): its name, type and causality there, and
-    the variables of the instances it stands for (an input: one free input; an output: one
-    signal; a parameter: every parameter it sets, all to its value)."""
-
-    name: str
-    type: str
-    causality: str
-    targets: tuple  # of (instance, variable)
-    start: object
-    unit: str | None
-    description: str
-    items: tuple = ()  # an Enumeration's, as Port.items
-    type_name: str = ""
-
-
-@dataclass
-class Export:
-    """The interface of the system as one FMU (``[export]``, :mod:`orchestrator.system_fmu`)."""
-
-    inputs: list
-    outputs: list
-    parameters: list
-
-    @property
-    def ports(self) -> list:
-        return self.parameters + self.inputs + self.outputs
-
-
-@dataclass(frozen=True)
 class Realtime:
     """``[simulation.realtime]``: how a real-time run (``telecosim run --realtime``) paces the
     compiled master to the wall clock (docs/orchestrator.md, "Real-time pacing").
@@ -217,8 +194,6 @@ class Realtime:
 
     speed: float = 1.0
     max_lateness: float | None = None
-
-
 @dataclass
 class System:
     """A validated system config."""
@@ -634,162 +609,6 @@ def _check_scattering_pairs(doc: Document, components: dict, connections: list):
                                 f"set {name} = {a!r} in both (or the same value in both).")
 
 
-def _signal(doc: Document, components: dict, key: str, text) -> tuple:
-    """``"instance.variable"`` of an ``[export]`` list, checked to name a variable."""
-    if not isinstance(text, str) or "." not in text:
-        raise doc.error(f"{text!r} is not an \"instance.variable\" string.", key,
-                        'write e.g. "channel.T1".')
-    inst, _, var = text.partition(".")
-    if inst not in components:
-        raise doc.error(f"unknown instance {inst!r} in {text!r}.", key,
-                        f"use one of {', '.join(components)}.")
-    if var not in components[inst].interface.ports:
-        raise doc.error(f"{components[inst].interface.model} (instance {inst!r}) has no variable "
-                        f"{var!r}.", key, f"use one of {', '.join(components[inst].interface.ports)}.")
-    return inst, var
-
-
-def _string_list(doc: Document, key: str, example: str) -> list | None:
-    value = doc.get(key)
-    if value is None:
-        return None
-    if not isinstance(value, list):
-        raise doc.error("must be an array of \"instance.variable\" strings.", key,
-                        f"write {key.split('.')[-1]} = [{example}].")
-    return value
-
-
-def _export(doc: Document, components: dict, connections: list, record: list) -> Export:
-    """The ``[export]`` table: the system FMU's inputs, outputs and parameters (all checked)."""
-    connected = {c.target for c in connections}
-    sources = {c.target: c.source for c in connections}
-    free = [(c.name, p.name) for c in components.values() for p in c.interface.of("input")
-            if (c.name, p.name) not in connected]
-
-    def port(signal, name, causality, targets, start=None):
-        p = components[signal[0]].interface.ports[signal[1]]
-        value = components[signal[0]].value(signal[1]) if start is None else start
-        return ExportPort(name, p.type, causality, tuple(targets), value, p.unit,
-                          f"{signal[0]}.{signal[1]}", p.items, p.type_name)
-
-    inputs = []
-    listed = _string_list(doc, "export.inputs", '"channel.d"')
-    for text in (listed if listed is not None else [f"{i}.{v}" for i, v in free]):
-        signal = _signal(doc, components, "export.inputs", text)
-        kind = components[signal[0]].interface.ports[signal[1]]
-        if signal not in free:
-            why = "a connected input" if signal in connected else f"an {kind.causality}"
-            raise doc.error(f"{text!r} is {why}, not a free input of the system.", "export.inputs",
-                            f"list unconnected inputs only: {', '.join(f'{i}.{v}' for i, v in free) or '(none)'}.")
-        if kind.type != "Real":
-            raise doc.error(f"{text!r} is {kind.type}: only Real inputs can be inputs of the system FMU.",
-                            "export.inputs", "set it as a value in its [components] table instead.")
-        inputs.append(port(signal, text, "input", [signal]))
-    outputs = []
-    listed = _string_list(doc, "export.outputs", '"hsi.xdot_m"')
-    default = [f"{i}.{v}" for i, v in record if components[i].interface.ports[v].causality == "output"
-               or (i, v) in connected]
-    for text in (listed if listed is not None else default):
-        signal = _signal(doc, components, "export.outputs", text)
-        kind = components[signal[0]].interface.ports[signal[1]]
-        if kind.type != "Real" or not (kind.causality == "output" or signal in connected):
-            raise doc.error(f"{text!r} is not a Real output or connected input.", "export.outputs",
-                            "list outputs of the instances (or inputs fed by a connection).")
-        outputs.append(port(signal, text, "output", [sources.get(signal, signal)]))
-    parameters = []
-    raw = doc.get("export.parameters", {})
-    if isinstance(raw, list):
-        for text in raw:
-            if not isinstance(text, str):
-                raise doc.error(f"{text!r} is not an \"instance.parameter\" string.",
-                                "export.parameters", 'write e.g. parameters = ["channel.T1"].')
-        raw = {text: text for text in raw}
-    if not isinstance(raw, dict):
-        raise doc.error("must be a table (name = \"instance.parameter\" or a list of them) or an "
-                        "array of \"instance.parameter\" strings.", "export.parameters",
-                        '[export.parameters] with e.g. T1 = "channel.T1", b = ["scattering_l.b", '
-                        '"scattering_r.b"].')
-    for name, targets in raw.items():
-        key = f"export.parameters.{name}" if isinstance(doc.get("export.parameters"), dict) else "export.parameters"
-        if not isinstance(name, str) or not EXPORT_NAME_RE.match(name):
-            raise doc.error(f"{name!r} is not a variable name.", key,
-                            "use letters, digits and underscores, parts joined by dots.")
-        targets = [targets] if isinstance(targets, str) else targets
-        if not isinstance(targets, list) or not targets:
-            raise doc.error("must name one \"instance.parameter\" or a list of them.", key,
-                            f'write {name} = "channel.T1" or {name} = ["scattering_l.b", "scattering_r.b"].')
-        signals = [_signal(doc, components, key, t) for t in targets]
-        kinds = [components[i].interface.ports[v] for i, v in signals]
-        for (i, v), kind in zip(signals, kinds):
-            if kind.causality != "parameter":
-                raise doc.error(f"{i}.{v} is an {kind.causality}, not a parameter.", key,
-                                "expose parameters only (free inputs are the system's inputs).")
-            if v in _structural_parameters(components[i]):
-                raise doc.error(f"{i}.{v} decides which outputs of {i} depend directly on its "
-                                "inputs, so the algebraic loops the system FMU's plan solves: an "
-                                "importer cannot change it.", key,
-                                f"leave it out of [export] parameters and set it in [components.{i}].")
-        if len({k.type for k in kinds}) > 1:
-            raise doc.error(f"{', '.join(targets)} have different types.", key,
-                            "group parameters of one type.")
-        values = [components[i].value(v) for i, v in signals]
-        if any(value != values[0] for value in values):
-            raise doc.error(f"{', '.join(targets)} have different values in the config "
-                            f"({', '.join(map(repr, values))}).", key,
-                            "give them the same value: one parameter sets them all.")
-        parameters.append(port(signals[0], name, "parameter", signals, values[0]))
-    ignored = _ignored_by_mode(components, parameters)
-    if ignored:
-        message = (f"{doc.path or '<config>'}: export.parameters: "
-                   + "; ".join(f"{p.name} sets {', '.join(f'{i}.{v}' for i, v in p.targets)}, which "
-                               f"mode = {components[p.targets[0][0]].choice('mode')!r} ignores" for p in ignored)
-                   + ": left out of the system FMU (drop it from [export.parameters], or export the "
-                   "blocks' mode too).")
-        warnings.warn(message, ConfigWarning, stacklevel=3)
-        parameters = [p for p in parameters if p not in ignored]
-    shared = {n for names in MODE_PARAMETERS.values() for n in names} | {"mode"}
-    for left, right in scattering_pairs(components, connections):
-        for p in parameters:
-            for a, b in ((left, right), (right, left)):
-                for inst, var in p.targets:
-                    if inst == a.name and var in shared and (b.name, var) not in p.targets:
-                        raise doc.error(f"{p.name} sets {a.name}.{var} but not {b.name}.{var}: "
-                                        "the pair must share M.", "export.parameters",
-                                        f'set both with one parameter: {var} = ["{left.name}.{var}", '
-                                        f'"{right.name}.{var}"].')
-    names = [p.name for p in parameters + inputs + outputs]
-    for name in names:
-        if names.count(name) > 1:
-            raise doc.error(f"{name!r} names two variables of the system FMU.", "export",
-                            "give each exposed parameter a name of its own.")
-    return Export(inputs, outputs, parameters)
-
-
-def _ignored_by_mode(components: dict, parameters: list) -> list:
-    """The exported parameters that set only parameters of ``M`` their scattering blocks' ``mode``
-    ignores (``MODE_PARAMETERS``: ``b`` in generalized mode, ``b11`` .. ``theta`` in wave mode),
-    unless that mode is exported too (an importer may then switch to the mode that reads them)."""
-    exported = {target for p in parameters for target in p.targets}
-
-    def ignored(instance, name):
-        component = components[instance]
-        if (component.builtin not in ("ScatteringLeft", "ScatteringRight")
-                or (instance, "mode") in exported):
-            return False
-        mode = component.choice("mode")
-        return any(name in names for other, names in MODE_PARAMETERS.items() if other != mode)
-
-    return [p for p in parameters if all(ignored(*target) for target in p.targets)]
-
-
-def _structural_parameters(component) -> set:
-    """The parameters of a shipped component's ``depends_when`` rules (none for an FMU file)."""
-    if not component.builtin:
-        return set()
-    return {name for v in load_spec(component.builtin).of("output") for when, _ in v.depends_when
-            for name in when}
-
-
 def _lanes_carried(component, output: str, unit: str | None) -> tuple:
     """What a signal sent into a TdpaChannel is: ``("wave" | "velocity_force" | None, why)``."""
     if component.builtin in ("ScatteringLeft", "ScatteringRight"):
@@ -841,26 +660,43 @@ def _check_record_size(doc: Document, system: System) -> None:
                      "shorten the run, lengthen the step or record fewer signals ([record] signals)")
 
 
-def load_system(path, overrides=()) -> System:
-    """Load and validate a system config.
+def load_system(config, overrides=()) -> System:
+    """Load and validate a system config: the one way to get a :class:`System`.
 
     Parameters
     ----------
-    path : str or Path
-        The TOML file.
+    config : str, Path, dict, Document or System
+        A TOML file; the config already read as a dict (e.g. by a study; it is copied); a
+        :class:`~orchestrator.config.Document`; or a :class:`System`, returned as it is when
+        there are no ``overrides`` (with them, its document is validated again with them).
     overrides : iterable of str
-        ``DOTTED.PATH=VALUE`` overrides (``--set``).
+        ``DOTTED.PATH=VALUE`` overrides (``--set``). A given Document (or dict) is not changed:
+        the overrides apply to a copy (:meth:`~orchestrator.config.Document.with_overrides`).
 
     Returns
     -------
     System
+        Its warnings (a config that runs, probably not as meant) are in ``System.warnings``:
+        nothing is printed (the command, or the Python API's top call, shows them).
 
     Raises
     ------
     ConfigError
         For any mistake, naming the file, key, line and fix.
     """
-    return system_from_document(load_document(path, overrides))
+    overrides = list(overrides)
+    if isinstance(config, System):
+        if not overrides:
+            return config
+        config = config.doc
+    if isinstance(config, Document):
+        doc = config.with_overrides(overrides) if overrides else config
+    elif isinstance(config, dict):
+        data = json.loads(json.dumps(config))
+        doc = Document(data=data, overridden=apply_overrides(data, overrides))
+    else:
+        doc = load_document(config, overrides)
+    return _validate(doc)
 
 
 def grid_settings(doc: Document):
@@ -910,10 +746,11 @@ def _known_keys(doc: Document) -> None:
     doc.check_keys("", doc.data, TOP_LEVEL_KEYS)
     for table, allowed in TABLE_KEYS.items():
         doc.table(table, allowed)
-    doc.table("checks")  # a table (of check tables); orchestrator.checks reads the rest
+    for table in ("checks", "experiment", "compare"):  # tables: their readers check the rest
+        doc.table(table)
 
 
-def system_from_document(doc: Document) -> System:
+def _validate(doc: Document) -> System:
     """Validate a loaded :class:`~orchestrator.config.Document` into a :class:`System`."""
     _known_keys(doc)
     simulation = _simulation(doc)
@@ -927,7 +764,7 @@ def system_from_document(doc: Document) -> System:
         raise doc.error("must be a path string.", "output.dir", 'write dir = "out/section5".')
     system = System(doc=doc, components=components, connections=connections, record=record,
                     output_dir=Path(out) if out else None, **asdict(simulation),
-                    export=_export(doc, components, connections, record),
+                    export=read_export(doc, components, connections, record),
                     fast_groups=_fast_groups(doc, components, connections, simulation.n_steps,
                                              simulation.method),
                     realtime=_realtime(doc))
@@ -939,6 +776,8 @@ def system_from_document(doc: Document) -> System:
     if doc.get("optimize") is not None:
         optimize_settings(doc)
     read_checks(doc, VARIABLE_TABLES)  # as written: `check` validates them against the system
+    if system.export.left_out:
+        system.warnings.append(left_out_warning(doc, components, system.export.left_out))
     connected = {c.target for c in connections}
     for comp in components.values():
         for port in comp.interface.of("input"):
@@ -947,5 +786,4 @@ def system_from_document(doc: Document) -> System:
                            f"its start value {comp.value(port.name)!r} is used (set "
                            f"{comp.key}.{port.name} to silence this).")
                 system.warnings.append(message)
-                warnings.warn(message, ConfigWarning, stacklevel=2)
     return system

@@ -46,9 +46,7 @@ def faulty_config(tmp_path, faulty, **parameters):
 
 def both(config, *overrides):
     """The traces of the Python and the compiled master for the same plan."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        plan = make_plan(load_system(config, overrides))
+    plan = make_plan(load_system(config, overrides))
     traces = []
     for runner in (python_run, run_plan):
         plan.instantiate()
@@ -128,9 +126,7 @@ def test_a_value_about_to_be_set_is_checked_too(fmus):
     naming the input it was to be written to."""
     from orchestrator.plan import SolveLoop
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        plan = make_plan(load_system(CONFIGS_DIR / "msd.toml"))
+    plan = make_plan(load_system(CONFIGS_DIR / "msd.toml"))
     loop = next(op for op in plan.point if isinstance(op, SolveLoop))
     plan.initial[loop.unknowns[0]] = 1e300
     traces = []
@@ -206,9 +202,7 @@ class _InterruptAfter:
 def test_an_interrupt_keeps_the_rows_in_both_masters(fmus, monkeypatch):
     from orchestrator import engine
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        plan = make_plan(load_system(CONFIGS_DIR / "msd.toml", ["simulation.stop=1.0"]))
+    plan = make_plan(load_system(CONFIGS_DIR / "msd.toml", ["simulation.stop=1.0"]))
     plan.instantiate()
     try:  # Python master: Ctrl-C during the 300th step of the environment
         slave = plan.instances[-1].slave
@@ -323,12 +317,12 @@ def test_ctrl_c_during_run_writes_the_rows_and_exits_130(fmus, tmp_path):
 def test_ctrl_c_while_a_command_sets_up_exits_130(monkeypatch, tmp_path):
     """A Ctrl-C before the run loop (here: while the config loads) is an interrupt like any
     other: exit 130 and one line, not click's "Aborted!" with exit status 1."""
-    from orchestrator import simulate as api
+    from orchestrator import system as api
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(api, "load", interrupted)
+    monkeypatch.setattr(api, "load_system", interrupted)
     result = CliRunner().invoke(main, ["run", str(CONFIGS_DIR / "msd.toml"), "--out",
                                        str(tmp_path / "out"), "--no-plots"])
     assert result.exit_code == 130 and result.output.strip() == "interrupted", result.output

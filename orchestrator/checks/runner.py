@@ -35,6 +35,7 @@ from ..config import ConfigError, Document, load_document
 from ..paths import CONFIGS_DIR, resolve_config
 from ..checks_section import Check, point_document
 from ..deploy.split import LINK
+from ..system import load_system, show_warnings
 from .definition import is_study, parse_checks
 from .evaluate import Point, check_to_dict, evaluate
 
@@ -338,9 +339,8 @@ class _Runner:
             if searched and not any(key in doc.data for key in CONFIG_KEYS):
                 report.skipped, report.skipped_kind = "not a telecosim config", "not a config"
                 return report
-            from .definition import _validated
-
-            system = _validated(doc)
+            system = load_system(doc)
+            show_warnings(system.warnings)
             if any(c.builtin == LINK for c in system.components.values()):
                 report.skipped, report.skipped_kind = ("a half of a split loop: it runs with its "
                                                        "peer (telecosim split-run)"), "half"
@@ -375,9 +375,8 @@ class _Runner:
         """Build (when their sources changed) the FMUs of every point's components."""
         from ..build import BuildError
         from ..simulate import build_shipped
-        from .definition import _validated
 
-        points = [_validated(point_document(doc, check.assignments))
+        points = [load_system(point_document(doc, check.assignments))
                   for check in checks if check.assignments]
         try:
             build_shipped(system, *points)

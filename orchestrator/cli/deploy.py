@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import warnings
 from pathlib import Path
 
 import click
@@ -42,12 +41,10 @@ def split(config, at, out, mode, no_emulation, operator_host, patient_host, oper
     left scattering, the link's left end) and patient.toml (the link's right end, right
     scattering, teleoperator, environment). docs/deploy.md."""
     from ..deploy.split import Network, split as split_loop, write_halves
-    from ..simulate import load
-    from ..system import ConfigWarning
+    from ..system import load_system, show_warnings
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConfigWarning)
-        system = load(config, overrides)
+    system = load_system(config, overrides)
+    show_warnings(system.warnings)
     network = Network(operator_host, patient_host, operator_port, patient_port)
     halves = split_loop(system, at, mode=mode, network=network, emulate=not no_emulation)
     out = Path(out) if out else Path("out") / Path(config).stem / "split"

@@ -1,7 +1,7 @@
 """What a comparison config asks for: the ``[compare]`` table, its loops (environments) and designs.
 
 A comparison config is a system config (validated as ``telecosim run`` validates it) with an
-optional ``[compare]`` table (its keys: :data:`orchestrator.system.TABLE_KEYS`)::
+optional ``[compare]`` table (its keys: :data:`KEYS`, checked here)::
 
     designs   the designs, in the table's order (default: all of :data:`DESIGNS`)
     bounds    "signed" (default) or "nonneg": the bounds of B of the symmetric optimum and the
@@ -27,7 +27,6 @@ is computed.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,7 +36,7 @@ from ..case import Case, analysis_case
 from ..config import ConfigError, Document, load_document
 from ..experiment.definition import NAME_RE, Design, require_instances
 from ..optimize.structure import BOUNDS
-from ..system import System, system_from_document
+from ..system import System, load_system, show_warnings
 
 #: The designs compared, in their default order, with what each is: the recipe of
 #: :mod:`orchestrator.experiment.designs` it is applied by, and its values (``"<bounds>"``: the
@@ -54,6 +53,9 @@ DESIGNS = {
 #: ``[compare]`` defaults.
 DEFAULTS = {"bounds": "signed", "jitter": 3e-3, "seeds": (1, 2, 3, 4), "delays": (0.0, 0.05, 0.1, 0.2),
             "long_run": 60.0, "near": 1e-3}
+#: The keys of ``[compare]``: its loops, its designs and the settings (any other is refused,
+#: naming file, line and fix).
+KEYS = ("environments", "designs", *DEFAULTS)
 #: The keys of a ``[compare.environments.NAME]`` entry.
 ENVIRONMENT_KEYS = ("config", "set")
 #: At most this many delays, and this many steps per direction at the largest (the sampled loop
@@ -130,13 +132,8 @@ class Comparison:
         return Design(name, recipe, {k: fill.get(v, v) for k, v in values.items()}, "compare.designs")
 
 
-def _validated(doc: Document) -> System:
-    with warnings.catch_warnings():  # the loop's warnings (an unconnected d) are its own business
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)
-
-
 def _settings(doc: Document) -> dict:
+    doc.table("compare", KEYS)
     out = dict(DEFAULTS)
     out["bounds"] = doc.choice("compare.bounds", BOUNDS[::-1], out["bounds"])
     out["jitter"] = doc.number("compare.jitter", out["jitter"], minimum=0.0)
@@ -195,13 +192,13 @@ def _loop(doc: Document, name: str, entry: dict) -> Loop:
             raise doc.error(f"file {str(path)!r} not found.", f"{key}.config",
                             "give a system config, relative to this file.")
         loop_doc, source = load_document(path, overrides), config
-    system = _validated(loop_doc)
+    system = load_system(loop_doc)
     require_instances(loop_doc, system, "the comparison")
     if system.components["channel"].builtin != "DelayChannel":
         raise loop_doc.error("the comparison needs a DelayChannel here: it puts the TdpaChannel in "
                              "for the tdpa design itself.", "components.channel.fmu",
                              'write fmu = "DelayChannel".')
-    case, supply, prepared = analysis_case(loop_doc)
+    case, supply, prepared = analysis_case(system)
     b = float(system.components["scattering_l"].value("b"))
     return Loop(name, loop_doc, system, case, supply, prepared, b, source)
 
@@ -224,7 +221,7 @@ def _check_points(comparison: Comparison) -> None:
                             "sweep's eigenvalue problems tractable.", "compare.delays",
                             f"use delays up to {MAX_DELAY_STEPS * loop.h:g} s.")
         try:
-            _validated(loop.doc.with_overrides(jittered(settings, settings["seeds"][0])))
+            load_system(loop.doc, jittered(settings, settings["seeds"][0]))
         except ConfigError as exc:
             raise doc.error(f"loop {loop.name!r} refuses the jitter: {exc.message}", "compare.jitter",
                             exc.fix or "use a smaller jitter.") from None
@@ -257,7 +254,7 @@ def load_comparison(config, overrides=()) -> Comparison:
         For any mistake, naming file, line, key and fix.
     """
     doc = load_document(config, overrides)
-    _validated(doc)  # the file itself is a system config ([compare]'s keys included)
+    show_warnings(load_system(doc).warnings)  # the file is a system config ([compare] included)
     settings, designs = _settings(doc), _designs(doc)
     entries = doc.table("compare.environments")
     if entries:

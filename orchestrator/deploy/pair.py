@@ -175,12 +175,13 @@ def run_pair(directory, out=None, *, realtime: bool = False, engine: str = "auto
     dict
         The joint summary (also written to ``OUT/summary.json``).
     """
-    from ..simulate import build_shipped, load
+    from ..simulate import build_shipped
+    from ..system import load_system
 
     log = log or (lambda line: None)
     directory = Path(directory)
     configs = {side: directory / f"{side}.toml" for side in SIDES}
-    systems = {side: load(path, overrides) for side, path in configs.items()}
+    systems = {side: load_system(path, overrides) for side, path in configs.items()}
     check_pair(systems)
     if out is None:
         own = systems["operator"].output_dir

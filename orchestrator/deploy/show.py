@@ -14,13 +14,12 @@ where TDPA is on), each end's measured delay and losses, and the real-time laten
 from __future__ import annotations
 
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..paths import CONFIGS_DIR
-from ..simulate import load
+from ..system import load_system
 from .pair import run_pair
 from .split import Network, split, write_halves
 
@@ -75,9 +74,7 @@ def show(out, *, seconds: float = 30.0, mode: str = "realtime", jitter: float = 
         if mode == "realtime":
             overrides += [f"components.channel.{k}={v!r}" for k, v in
                           (("jitter1", jitter), ("jitter2", jitter), ("loss1", loss), ("loss2", loss))]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            system = load(config, overrides)
+        system = load_system(config, overrides)
         directory = Path(out) / name
         write_halves(split(system, mode=mode, network=network), directory / "split", force=True)
         log(f"{name}: {label}")

@@ -102,7 +102,7 @@ def split(system: System, at: str = "channel", *, mode: str = "lockstep",
     Parameters
     ----------
     system : System
-        The validated whole loop (:func:`orchestrator.simulate.load`).
+        The validated whole loop (:func:`orchestrator.system.load_system`).
     at : str
         The channel's instance name (a DelayChannel or TdpaChannel).
     mode : {"lockstep", "realtime"}

@@ -1,7 +1,7 @@
 """What an experiment config asks for: the ``[experiment]`` section, its designs and the excitation.
 
 An experiment config is a system config (validated as ``telecosim run`` validates it) with an
-``[experiment]`` table (its keys: :data:`orchestrator.system.TABLE_KEYS`) and one
+``[experiment]`` table (its keys: :data:`KEYS`, checked here) and one
 ``[[experiment.design]]`` entry per design, each a ``name`` and a ``recipe`` with the keys of
 that recipe (:data:`RECIPES`, checked here). The excitation is the ``human`` instance's
 profile: ``multisine_grid`` (lines on the FFT grid of the record: the FRF is exact) or
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +20,7 @@ import numpy as np
 from ..config import Document, load_document
 from ..identify import grid_multisine, samples_per_period
 from ..optimize.structure import BOUNDS, CLASSES
-from ..system import System, system_from_document
+from ..system import System, load_system, show_warnings
 
 #: Per recipe, the keys a design entry must give besides ``name`` and ``recipe``:
 #: ``optimum`` the certified optimum of a class and bound variant over ``[grid]``; ``family``
@@ -44,6 +43,9 @@ FORCES = {"f_m": "hsi.f_m", "f_h": "hsi.f_h", "f_sensor": "hsi.f_sensor"}
 #: ``|rho - 1|`` is "near the boundary", the force identified, the nonlinear fit's starts and seed.
 DEFAULTS = {"warmup": 2.0, "record": 10.0, "long_run": 60.0, "near": 1e-3, "force": "f_m",
             "n_starts": 8, "seed": 0}
+#: The keys of ``[experiment]``: its settings and the ``[[experiment.design]]`` entries (any
+#: other is refused, naming file, line and fix).
+KEYS = (*DEFAULTS, "design")
 
 #: The instances an experiment (and a comparison) reads, named as in the shipped loops.
 INSTANCES = ("human", "hsi", "scattering_l", "channel", "scattering_r", "environment")
@@ -206,6 +208,7 @@ def _designs(doc: Document, names) -> tuple:
 
 
 def _settings(doc: Document) -> dict:
+    doc.table("experiment", KEYS)
     out = dict(DEFAULTS)
     for name in ("warmup", "long_run"):
         out[name] = doc.number(f"experiment.{name}", out[name], minimum=0.0)
@@ -276,9 +279,8 @@ def load_experiment(config, overrides=(), names=()) -> Experiment:
         For any mistake in the system or in ``[experiment]``, naming file, line, key and fix.
     """
     doc = load_document(config, overrides)
-    with warnings.catch_warnings():  # the base loop's warnings are the designs' business
-        warnings.simplefilter("ignore")
-        system = system_from_document(doc)
+    system = load_system(doc)
+    show_warnings(system.warnings)
     if doc.get("experiment") is None:
         raise doc.error("has no [experiment] section.", "experiment",
                         "add [experiment] and [[experiment.design]] entries "

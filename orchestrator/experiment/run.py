@@ -10,14 +10,14 @@ them) and writes ``experiment.json``, the tables and the plots (:mod:`.report`, 
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..analysis.sampled import NotLinear, sampled_loop
 from ..case import analysis_case
-from ..simulate import load, simulate
+from ..simulate import simulate
+from ..system import load_system
 from ..timing import Stopwatch
 from .design_run import DesignRun
 from .designs import Applied, apply, continuous_model
@@ -124,21 +124,19 @@ def run_design(experiment, design, case, supply, prepared, engine: str = "auto")
         stop = experiment.system.start + settings["warmup"] + settings["record"]
         record = ",".join(f'"{name}"' for name in SIGNALS)
         doc = applied.doc.with_overrides([f"simulation.stop={stop!r}", f"record.signals=[{record}]"])
-        with warnings.catch_warnings():  # e.g. the channel's unconnected disturbance input d
-            warnings.simplefilter("ignore")
-            system = load(doc)
+        system = load_system(doc)
     with watch("stability"):
         try:
             loop, why = sampled_loop(system), None
         except NotLinear as exc:
             loop, why = None, str(exc)
-        stability = assess(doc, loop, why, settings, engine)
+        stability = assess(system, loop, why, settings, engine)
     result = DesignResult(design, applied, stability, timings=watch.seconds)
     if stability.stable is False:
         result.skipped = f"not identified: {stability.verdict}"
         return result
     with watch("record"):
-        run = simulate(system, engine=engine, build=False, raise_errors=False)
+        run = simulate(system, engine=engine, build=False, raise_errors=False, warn=False)
     if run.error is not None:
         result.skipped = f"not identified: the record failed ({run.summary['error']})"
         return result
@@ -189,7 +187,7 @@ def run_experiment(experiment, out=None, *, progress: bool | None = None, plots:
 
     run = DesignRun(experiment.doc, out, [experiment.system], len(experiment.designs),
                     progress=progress)
-    case, supply, prepared = analysis_case(experiment.doc)
+    case, supply, prepared = analysis_case(experiment.system)
     run.watch.lap("setup")
     results = run.each(experiment.designs,
                        lambda design: run_design(experiment, design, case, supply, prepared, engine),
