@@ -13,7 +13,6 @@ relative to 1 + |x|), so the two plans' values agree to that, not to the last bi
 3e-15)."""
 
 import socket
-import warnings
 
 import numpy as np
 import pytest
@@ -22,7 +21,8 @@ from orchestrator.deploy.pair import run_pair
 from orchestrator.deploy.show import show
 from orchestrator.deploy.split import Network, split, write_halves
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.simulate import load, simulate
+from orchestrator.simulate import simulate
+from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # two processes of seconds each per run
 
@@ -41,9 +41,7 @@ def free_ports() -> Network:
 
 
 def split_run(config, overrides, tmp_path):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        system = load(config, overrides)
+    system = load_system(config, overrides)
     write_halves(split(system, network=free_ports()), tmp_path / "split")
     summary = run_pair(tmp_path / "split", tmp_path / "out")
     from orchestrator.results import read
@@ -52,9 +50,7 @@ def split_run(config, overrides, tmp_path):
 
 
 def whole(config, overrides):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return simulate(config, overrides)
+    return simulate(config, overrides, warn=False)
 
 
 #: the TdpaChannel's outputs and the links' that are the same energies
@@ -111,9 +107,7 @@ def test_a_half_that_cannot_start_is_named_and_nothing_is_lost(tmp_path):
     from orchestrator.cli import main
 
     network = free_ports()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        system = load(CONFIGS_DIR / "eye_surgery.toml", SHORT)
+    system = load_system(CONFIGS_DIR / "eye_surgery.toml", SHORT)
     write_halves(split(system, network=network), tmp_path / "split")
     taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     taken.bind(("0.0.0.0", network.patient_port))

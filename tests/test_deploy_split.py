@@ -2,7 +2,6 @@
 (orchestrator.deploy.split, docs/deploy.md "Splitting a loop")."""
 
 import tomllib
-import warnings
 
 import pytest
 from click.testing import CliRunner
@@ -11,16 +10,14 @@ from orchestrator.cli import main
 from orchestrator.config import ConfigError
 from orchestrator.deploy.split import SIDES, Network, split, write_halves
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.simulate import load
+from orchestrator.system import load_system
 
 EYE = CONFIGS_DIR / "eye_surgery.toml"
 TDPA = CONFIGS_DIR / "variants" / "eye_tdpa_wave.toml"
 
 
 def halves(config=EYE, overrides=(), **options):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return split(load(config, overrides), **options)
+    return split(load_system(config, overrides), **options)
 
 
 def test_the_halves_partition_the_loop_and_keep_every_connection():

@@ -15,9 +15,8 @@ from ..analysis.disturbance import disturbance_peak
 from ..analysis.sampled import sampled_loop
 from ..analysis.scattering import ScatteringError, scattering_matrix, supply_matrix, transformed_supply
 from ..case import load_case
-from ..config import load_document
 from ..optimize.family import certifying_supply
-from ..system import load_system
+from ..system import load_system, show_warnings
 from .inputs import config_indices, grid_check, prepared_cost
 from .records import write_json
 
@@ -65,8 +64,10 @@ def analyze(config, overrides=(), out=None) -> Analysis:
     """
     from ..analysis.plot import bode
 
-    doc = load_document(config, overrides)
-    case = load_case(doc)
+    system = load_system(config, overrides)
+    show_warnings(system.warnings)
+    doc = system.doc
+    case = load_case(system)
     indices = config_indices(case, doc)
     env_idx, left_idx, lmi = indices.env, indices.left, indices.lmi
     Pe = supply_matrix(env_idx.delta, env_idx.eps)
@@ -100,7 +101,7 @@ def analyze(config, overrides=(), out=None) -> Analysis:
                             "test": "eps_l + delta' > 0 and eps' + delta_l > 0 (Section 2.1) with (delta', eps') "
                                     "the certified supply: (delta_e, eps_e) for eq. (4)"},
               "disturbance_peak": dist}
-    result["sampled"] = sampled_analysis(load_system(config, overrides), s.M)
+    result["sampled"] = sampled_analysis(system, s.M)
     path = out_dir / "analysis.json"
     write_json(path, result)
     bode(out_dir / "analysis_bode.png", s.M, case.env, case.T, lo, hi, title=f"{Path(config).name}: config B")

@@ -11,8 +11,8 @@ import numpy as np
 from ..analysis.cost import GridError, cost_from, prepare
 from ..analysis.dissipativity import Indices, family_indices, ifofp_sweep
 from ..case import Case, load_case
-from ..config import Document, load_document
-from ..system import System, load_system
+from ..config import Document
+from ..system import System, load_system, show_warnings
 from .apply import apply_design
 
 #: ``J`` may move by this much (relative) on the grid of twice the points before the grid is
@@ -211,12 +211,14 @@ class Problem:
 
 def load_problem(config, overrides=(), out=None, options: Options = Options()) -> Problem:
     """Load, validate and analyse ``config`` for :func:`orchestrator.design.optimum.optimize`."""
-    doc = load_document(config, overrides)
-    case = load_case(doc)
+    system = load_system(config, overrides)
+    show_warnings(system.warnings)
+    doc = system.doc
+    case = load_case(system)
     settings = dict(case.optimize)
     settings.update({k: v for k, v in (("class", options.cls), ("bounds", options.bounds),
                                        ("seed", options.seed)) if v is not None})
     indices = config_indices(case, doc)
     prepared = prepared_cost(case, doc)
-    return Problem(config, tuple(overrides), doc, case, load_system(config, overrides), settings,
+    return Problem(config, tuple(overrides), doc, case, system, settings,
                    indices, prepared, out)

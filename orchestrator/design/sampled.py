@@ -75,7 +75,7 @@ def optimize_sampled(problem: Problem, margin: float, apply: bool = False) -> Sa
 def what_would_pass(problem: Problem, margin: float) -> list:
     """Changes of the loop under which the design set has a sampled-certified member: a faster
     rate, a more damped or heavier device, a filtered velocity estimate (each alone), in words."""
-    config, overrides, settings = problem.config, problem.overrides, problem.settings
+    settings = problem.settings
     base = problem.system
     hsi = next(c for c in base.components.values() if c.builtin == "HSI")
     trials = [(f"simulation.step = {base.step / f:g} ({f:g}x the rate)", [f"simulation.step={base.step / f!r}"])
@@ -90,7 +90,7 @@ def what_would_pass(problem: Problem, margin: float) -> list:
     found = []
     for text, extra in trials:
         try:
-            sampled_optimum(settings["class"], sides(load_system(config, list(overrides) + extra)),
+            sampled_optimum(settings["class"], sides(load_system(base, extra)),
                             problem.prepared, problem.supply, settings["bounds"], settings["b_max"], margin)
         except (NoSampledDesign, ValueError, ConfigError):  # not certified, or a change the loop refuses
             continue
