@@ -52,6 +52,7 @@ def test_the_link_ends_carry_the_delays_the_ports_and_one_session():
     assert op["fmu"] == pa["fmu"] == "NetworkLink"
     assert (op["end"], pa["end"]) == ("left", "right") and op["step"] == pa["step"] == 0.001
     assert (op["delay_steps"], pa["delay_steps"]) == (20, 20)  # N = T / h
+    assert (op["peer_delay_steps"], pa["peer_delay_steps"]) == (20, 20)
     assert op["session"] == pa["session"] and len(op["session"]) == 16
     assert (op["local_port"], op["peer_port"], pa["local_port"], pa["peer_port"]) == (5001, 5002, 5002, 5001)
     # the channel's input d is the patient end's; the other end's inputs are set (to 0: the
@@ -62,11 +63,14 @@ def test_the_link_ends_carry_the_delays_the_ports_and_one_session():
     assert other["operator"].data["components"]["channel"]["session"] != op["session"]
 
 
-def test_delays_that_differ_are_refused_in_lockstep_and_emulated_per_direction_in_realtime():
+def test_delays_that_differ_are_each_ends_in_lockstep_and_emulated_per_direction_in_realtime():
     asymmetric = ["components.channel.T1=0.02", "components.channel.T2=0.005"]
-    with pytest.raises(ConfigError) as error:
-        halves(overrides=asymmetric)
-    assert error.value.key == "components.channel.T2" and "--mode realtime" in error.value.fix
+    h = halves(overrides=asymmetric)
+    op, pa = (h[side].data["components"]["channel"] for side in SIDES)
+    # each end waits N = T / h of the direction it receives and knows the other's (the pair is
+    # its identity): the operator T2 (5), the patient T1 (20)
+    assert (op["delay_steps"], op["peer_delay_steps"]) == (5, 20)
+    assert (pa["delay_steps"], pa["peer_delay_steps"]) == (20, 5)
     h = halves(overrides=asymmetric, mode="realtime")
     # each end delays what it receives: the operator the backward path (T2), the patient the
     # forward one (T1)

@@ -19,8 +19,8 @@
  * every point, R the largest input energy of the peer delivered so far.
  *
  * The connection is made in fmi2ExitInitializationMode (the HELLO exchange, connect_timeout),
- * which compares the identity hashes of the ends: FNV-1a 64 of session, step, mode,
- * delay_steps, tdpa and the value count. fmi2FreeInstance and fmi2Reset send BYE. A link holds
+ * which compares the identity hashes of the ends: FNV-1a 64 of session, step, mode, both
+ * directions' delay_steps (the left end's first), tdpa and the value count. fmi2FreeInstance and fmi2Reset send BYE. A link holds
  * the network, which no FMU state can capture: the spec says can_get_fmu_state = false. See
  * docs/components.md (NetworkLink) and docs/deploy.md. */
 #include <math.h>
@@ -62,6 +62,11 @@ int model_setup(Component *c) {
                   "other end one step later at the soonest)", I(delay_steps));
         ok = 0;
     }
+    if (I(peer_delay_steps) < 0) {
+        log_error(c, "parameter peer_delay_steps = %d is invalid: it must be >= 1, the other end's "
+                  "delay_steps (or 0: the same as this end's)", I(peer_delay_steps));
+        ok = 0;
+    }
     if (I(mode) == MODE_LOCKSTEP &&
         (R(emulate_delay) != 0.0 || R(emulate_jitter) != 0.0 || R(emulate_loss) != 0.0)) {
         log_error(c, "parameters emulate_delay, emulate_jitter, emulate_loss are for mode = realtime: "
@@ -78,6 +83,7 @@ int model_setup(Component *c) {
     if (!ok) return 1;
     c->m.end = I(end) == END_LEFT ? TDPA_LEFT : TDPA_RIGHT;
     c->m.nv = I(tdpa) == TDPA_NONE ? 1 : 2;
+    c->m.peer_steps = I(peer_delay_steps) ? I(peer_delay_steps) : I(delay_steps);
     return 0;
 }
 
@@ -85,8 +91,12 @@ int model_start(Component *c) {
     ModelData *m = &c->m;
     char identity[1024];
     long long k;
-    snprintf(identity, sizeof identity, "%s;step=%.17g;mode=%s;delay_steps=%d;tdpa=%s;values=%d",
-             S(session), R(step), MODES[I(mode)], I(delay_steps), TDPAS[I(tdpa)], m->nv);
+    /* both directions' N, the left end's (what it waits for) first: the two ends' strings are
+     * equal only when each waits for what the other expects it to */
+    int left_steps = m->end == TDPA_LEFT ? I(delay_steps) : m->peer_steps;
+    int right_steps = m->end == TDPA_LEFT ? m->peer_steps : I(delay_steps);
+    snprintf(identity, sizeof identity, "%s;step=%.17g;mode=%s;delay_steps=%d,%d;tdpa=%s;values=%d",
+             S(session), R(step), MODES[I(mode)], left_steps, right_steps, TDPAS[I(tdpa)], m->nv);
     m->link.emu.delay = R(emulate_delay);
     m->link.emu.jitter = R(emulate_jitter);
     m->link.emu.loss = R(emulate_loss);
@@ -96,8 +106,9 @@ int model_start(Component *c) {
         log_error(c, "fmi2ExitInitializationMode: %s", m->link.error);
         return 1;
     }
-    if (I(mode) == MODE_LOCKSTEP) { /* the peer runs at most 2 N - 1 points ahead (docs) */
-        m->slots = 2 * (long long)I(delay_steps) + 1;
+    if (I(mode) == MODE_LOCKSTEP) { /* the peer's packets reach N + N_peer - 1 past the one
+                                       waited for (docs/components.md, NetworkLink) */
+        m->slots = (long long)I(delay_steps) + m->peer_steps + 1;
         m->ring = malloc((size_t)m->slots * STRIDE * sizeof *m->ring);
         if (!m->ring) {
             log_error(c, "fmi2ExitInitializationMode: out of memory for %lld lockstep slots", m->slots);
@@ -143,7 +154,7 @@ int model_outputs(Component *c) {
     }
     R(v_l) = c->m.end == TDPA_LEFT ? out : 0.0;
     R(u_r) = c->m.end == TDPA_RIGHT ? out : 0.0;
-    R(delay) = c->m.have ? c->m.delay : 0.0;
+    R(delay) = c->m.have && isfinite(c->m.delay) ? c->m.delay : 0.0; /* NaN: no offset yet */
     R(age) = c->m.have ? (double)(c->m.k - c->m.seq) : 0.0;
     R(received) = c->m.received;
     R(lost) = c->m.lost;
@@ -182,9 +193,9 @@ static int take_lockstep(Component *c, const Packet *p, long long want) {
     }
     if (p->seq >= want + m->slots) {
         log_error(c, "fmi2DoStep: the peer at %s sent its step %lld while this end waits for its step "
-                  "%lld: it cannot be that far ahead in lock step (delay_steps = %d); run both halves "
-                  "written by one `telecosim split`", m->link.peer_name, (long long)p->seq, want,
-                  I(delay_steps));
+                  "%lld: it cannot be that far ahead in lock step (delay_steps = %d, the peer's %d); "
+                  "run both halves written by one `telecosim split`", m->link.peer_name,
+                  (long long)p->seq, want, I(delay_steps), m->peer_steps);
         return 1;
     }
     slot[0] = (double)p->seq;

@@ -6,6 +6,7 @@ typedef struct {
     PacketLink link;      /* the UDP end (fd -1: not connected) */
     int end;              /* TDPA_LEFT or TDPA_RIGHT */
     int nv;               /* values per packet: the wave, and the input energy under TDPA */
+    int peer_steps;       /* the peer's delay_steps (peer_delay_steps, or 0: this end's) */
     long long k;          /* the current communication point */
     double h;             /* the step that ended at it (0 at the first point) */
     TdpaEnd obs;          /* this end's observer (tdpa != none) */

@@ -152,6 +152,7 @@ void packet_link_init(PacketLink *link) {
     memset(link, 0, sizeof *link);
     link->fd = -1;
     link->last_rx = link->released_at = link->echo_send = link->echo_arrival = NAN;
+    link->hello_send = link->hello_arrival = NAN;
     link->offset = link->rtt = NAN;
 }
 
@@ -225,8 +226,9 @@ int packet_link_send(PacketLink *link, int kind, int64_t seq, const double *valu
     p.hash = link->hash;
     p.seq = seq;
     p.t_send = now;
-    p.t_echo = link->echo_send;
-    p.t_held = isnan(link->echo_arrival) ? NAN : now - link->echo_arrival;
+    /* a HELLO echoes the peer's HELLO (the handshake), DATA and BYE the peer's DATA (the clock) */
+    p.t_echo = kind == PACKET_HELLO ? link->hello_send : link->echo_send;
+    p.t_held = kind == PACKET_HELLO ? now - link->hello_arrival : now - link->echo_arrival; /* NaN: none */
     p.n = n;
     if (n) memcpy(p.values, values, (size_t)n * sizeof *values);
     size = packet_encode(&p, bytes);
@@ -240,9 +242,14 @@ int packet_link_send(PacketLink *link, int kind, int64_t seq, const double *valu
     return 0;
 }
 
-/* the NTP sample of p released at t4 (RFC 5905, section 8: T1 = t_echo on this clock, T2 = T3 -
- * t_held and T3 = t_send on the peer's, T4 = t4 here): offset ((T2 - T1) + (T3 - T4)) / 2, round
- * trip (T4 - T1) - (T3 - T2); the sample of the smallest round trip is kept */
+/* the NTP sample of the DATA packet p released at t4 (RFC 5905, section 8: T1 = t_echo on this
+ * clock, T2 = T3 - t_held and T3 = t_send on the peer's, T4 = t4 here): offset ((T2 - T1) + (T3 -
+ * T4)) / 2, round trip (T4 - T1) - (T3 - T2); the sample of the smallest round trip is kept. T1 ..
+ * T4 are all times of DATA packets at their release from the emulation (the network's delivery):
+ * the echo p carries is of this end's DATA as the peer released it, and t4 is p's release here.
+ * A HELLO or BYE, which the emulation does not hold back, takes no part: its round trip would be
+ * the bare socket's, and an echo of it in DATA would pair an unemulated leg with an emulated one
+ * (docs/deploy.md, "The clock offset"). */
 static void estimate(PacketLink *link, const Packet *p, double t4) {
     double t1 = p->t_echo, t3 = p->t_send, t2 = t3 - p->t_held, rtt;
     if (!isfinite(t1) || !isfinite(t2) || !isfinite(t3)) return;
@@ -253,7 +260,7 @@ static void estimate(PacketLink *link, const Packet *p, double t4) {
     }
 }
 
-/* p (of the peer) is delivered at t: the echo and the estimate */
+/* the DATA packet p (of the peer) is delivered at t: the echo and the estimate */
 static void delivered(PacketLink *link, const Packet *p, double t) {
     link->echo_send = p->t_send;
     link->echo_arrival = t;
@@ -316,11 +323,11 @@ static int receive_one(PacketLink *link) {
     }
     if (p.kind == PACKET_HELLO) {
         int answer = isnan(p.t_echo); /* the peer has not heard this end yet */
-        delivered(link, &p, now);
+        link->hello_send = p.t_send;
+        link->hello_arrival = now;
         return answer ? (packet_link_send(link, PACKET_HELLO, 0, NULL, 0) == 0 ? 1 : -1) : 1;
     }
     if (p.kind == PACKET_BYE) {
-        delivered(link, &p, now);
         link->bye = 1;
         link->bye_seq = p.seq;
         return 1;

@@ -10,8 +10,10 @@
  *    8     8    hash     uint64: FNV-1a 64 of the sender's identity string
  *   16     8    seq      int64: DATA: the sender's communication point; HELLO 0; BYE the last one
  *   24     8    t_send   float64: the sender's CLOCK_MONOTONIC at sending, s
- *   32     8    t_echo   float64: t_send of the newest packet the sender has received (NaN: none)
- *   40     8    t_held   float64: from that packet's arrival to this send, s (NaN: none)
+ *   32     8    t_echo   float64: t_send of the peer's packet the sender received last (NaN: none):
+ *                         HELLO: of the peer's HELLO; DATA and BYE: of the peer's DATA
+ *   40     8    t_held   float64: from that packet's delivery (DATA: its release from the
+ *                         emulation) to this send, s (NaN: none)
  *   48     2    n        uint16: number of values (HELLO and BYE: 0)
  *   50     6    reserved zero
  *   56     8n   values   float64[n]
@@ -19,7 +21,8 @@
  * One end (PacketLink) binds a local UDP port (IPv4, non-blocking), sends to its peer, refuses
  * every datagram that is not a version-1 packet of its peer's identity with n values, answers the
  * peer's HELLO, estimates the clock offset and round trip as NTP does (RFC 5905, section 8) with
- * the minimum filter (the sample of the smallest round trip seen), and can emulate a worse
+ * the minimum filter (the sample of the smallest round trip seen) from DATA packets only, timed
+ * at their release from the emulation on both ends, and can emulate a worse
  * network on what arrives: an added delay, a uniform jitter and a loss probability, drawn per
  * DATA packet from its seq and a seed (same seed, same draws), released from a bounded queue in
  * the order of their release times.
@@ -92,8 +95,9 @@ typedef struct {
     double last_rx;                 /* local clock of the last packet's arrival (NaN: none) */
     double released_at;             /* release time of the DATA packet packet_link_poll gave last */
     double echo_send, echo_arrival; /* t_send and release time of that packet (NaN: none) */
-    double offset, rtt;             /* the estimate of the smallest round trip (NaN: none yet):
-                                       offset = peer clock - local clock */
+    double hello_send, hello_arrival; /* t_send and arrival of the peer's last HELLO (NaN: none) */
+    double offset, rtt;             /* the estimate of the smallest round trip of DATA packets
+                                       (NaN: none yet): offset = peer clock - local clock */
     PacketEmulation emu;
     PacketPending queue[PACKET_QUEUE];
     int queued;
@@ -118,7 +122,7 @@ int packet_link_send(PacketLink *link, int kind, int64_t seq, const double *valu
  * socket error. HELLOs are answered, BYE sets bye. */
 int packet_link_poll(PacketLink *link, double until, Packet *out);
 /* the one-way delay of the DATA packet packet_link_poll gave last: its release time - (t_send -
- * offset), NaN before an estimate */
+ * offset), NaN before an estimate (the first round trip of DATA packets) */
 double packet_link_delay(const PacketLink *link, const Packet *p);
 /* send BYE with last_seq (the last DATA point sent, -1: none) when the peer was heard, and
  * close; a closed link is left alone */

@@ -306,21 +306,23 @@ def _summary(sides: dict, times, names, data, energy) -> dict:
 
 
 def _link_figures(side: str, names: list, data) -> dict:
-    """What one end's link measured: the delivered packets' one-way delay (mean, max), their
-    age in points (max), and at the end the counts, the offset and the round trip (the link's
-    estimate of the smallest round trip seen)."""
+    """What one end's link measured: the delivered packets' one-way delay (mean, max; over the
+    points with a clock offset, after the first round trip), their age in points (max), and at
+    the end the counts, the offset and the round trip (the link's estimate of the smallest round
+    trip seen)."""
     def column(stat):
         name = next((n for n in names if n.startswith(f"{side}:") and n.endswith(f".{stat}")), None)
         if name is None:
-            return np.zeros(0)
-        values = data[:, names.index(name)]
-        return values[np.isfinite(values)]
+            return np.full(len(data), np.nan)
+        return data[:, names.index(name)]
 
+    timed = column("rtt") > 0  # the link's delay is 0 before its first round trip
     out = {}
     for stat, reduce in (("delay", ("mean", "max")), ("age", ("max",)), ("rtt", ("last",)),
                          ("offset", ("last",)), ("received", ("last",)), ("lost", ("last",)),
                          ("stale", ("last",))):
         values = column(stat)
+        values = values[np.isfinite(values) & (timed if stat == "delay" else True)]
         for how in reduce:
             value = (None if not len(values) else float(values[-1]) if how == "last" else
                      float(getattr(np, how)(values)))

@@ -11,8 +11,9 @@ The link's settings come from the channel and the step (docs/deploy.md, "Splitti
 
 - ``mode = "lockstep"``: each end waits for its peer's packet of point ``k - N``; ``N`` is the
   delay of the direction it receives over the step (operator: ``T2 / step``, patient:
-  ``T1 / step``), which must be a whole number ``N >= 1`` (else refused, with the nearest ``N``),
-  the same both ways (the ends compare it at start-up).
+  ``T1 / step``), which must be a whole number ``N >= 1`` (else refused, with the nearest ``N``);
+  ``peer_delay_steps`` is the other direction's, so each end knows both (the ends compare the
+  pair at start-up, and T1 and T2 may differ).
   The channel's jitter and loss have no lock-step counterpart: refused.
 - ``mode = "realtime"``: packets used as they arrive; the channel's delay, jitter and loss become
   the receiving end's emulation (``emulate = False``: none, the network's own only).
@@ -221,15 +222,10 @@ def _link(system: System, channel, side: str, mode: str, network: Network, emula
                                        "packet after exactly N steps, with no jitter or loss.",
                                        f"{channel.key}.{name}", f"use --mode realtime to emulate "
                                        f"it, or set {name} = 0.")
+        sent = RECEIVED[SIDES[1 - SIDES.index(side)]][0]  # the direction the peer receives
         body["delay_steps"] = _delay_steps(system, channel, delay)
-        if _delay_steps(system, channel, "T1") != _delay_steps(system, channel, "T2"):
-            raise system.doc.error(f"T1 = {channel.value('T1')!r} s and T2 = {channel.value('T2')!r} "
-                                   "s differ: the two ends compare their delay_steps at start-up "
-                                   "(part of their identity), so in lock-step both directions take "
-                                   "the same N.", f"{channel.key}.T2",
-                                   "give T1 and T2 the same value, or use --mode realtime (the "
-                                   "delays emulated per direction).")
-        why = f"delay_steps = {delay} / step"
+        body["peer_delay_steps"] = _delay_steps(system, channel, sent)
+        why = f"delay_steps = {delay} / step, peer_delay_steps = {sent} / step"
     elif emulate:
         body.update({key: float(channel.value(name))
                      for key, name in zip(EMULATION, RECEIVED[side])})
