@@ -35,10 +35,11 @@ def fnv1a64(text: str) -> int:
     return h
 
 
-def identity(session="", step=H, mode="lockstep", delay_steps=1, tdpa="none", values=1) -> int:
-    """The hash a link sends, from the identity string of docs/deploy.md."""
-    return fnv1a64(f"{session};step={step:.17g};mode={mode};delay_steps={delay_steps};"
-                   f"tdpa={tdpa};values={values}")
+def identity(session="", step=H, mode="lockstep", delay_steps=(1, 1), tdpa="none", values=1) -> int:
+    """The hash a link sends, from the identity string of docs/deploy.md (``delay_steps``: the
+    left end's N, then the right end's)."""
+    return fnv1a64(f"{session};step={step:.17g};mode={mode};delay_steps={delay_steps[0]},"
+                   f"{delay_steps[1]};tdpa={tdpa};values={values}")
 
 
 def splitmix64(state: int) -> tuple[int, int]:
@@ -121,20 +122,22 @@ def connect(link_fmu, peer, name="link", hash=None, **parameters):
     return inst, answered["hello"]
 
 
-def run_pair(link_fmu, n, left, right, inputs_left, inputs_right, outputs):
-    """Both ends in two threads over loopback, ``n`` points each: {end: rows of outputs}."""
+def run_pair(link_fmu, n, left, right, inputs_left, inputs_right, outputs, failing=False):
+    """Both ends in two threads over loopback, ``n`` points each: {end: rows of outputs}
+    (``failing``: {end: its errors} of the ends that failed)."""
     ports = {"left": free_port(), "right": free_port()}
     rows, errors = {}, {}
 
     def run(end, parameters, inputs):
         other = "right" if end == "left" else "left"
+        inst = link_fmu.instance(end, initialize=False)
         try:
-            inst = link_fmu.instance(end, {"end": end, "local_port": ports[end], "peer_port": ports[other],
-                                           **parameters})
+            inst.initialize(end=end, local_port=ports[end], peer_port=ports[other], **parameters)
             rows[end] = inst.run(H, outputs, inputs)
             inst.close()
-        except FMICallException as exc:
-            errors[end] = exc
+        except FMICallException:
+            errors[end] = " ".join(inst.errors())
+            inst.free()
 
     threads = [threading.Thread(target=run, args=("left", left, inputs_left)),
                threading.Thread(target=run, args=("right", right, inputs_right))]
@@ -142,6 +145,8 @@ def run_pair(link_fmu, n, left, right, inputs_left, inputs_right, outputs):
         thread.start()
     for thread in threads:
         thread.join(BOUND)
+    if failing:
+        return errors
     assert not errors, errors
     return rows
 
@@ -163,6 +168,61 @@ def test_lock_step_delivers_the_peers_value_of_k_minus_n_bit_for_bit(link_fmu):
         assert np.array_equal(end[:, 3], np.maximum(k - steps + 1, 0))  # one packet per point
         assert not end[:, 4].any() and not end[:, 5].any()  # nothing lost, nothing stale
     assert not left[:, 1].any() and not right[:, 0].any()  # the other end's port stays 0
+
+
+def test_lock_step_takes_each_directions_own_delay(link_fmu):
+    """T1 != T2: the right end waits N_r = 7 steps for the left's values, the left N_l = 3 for
+    the right's; each end knows both (peer_delay_steps), and a pair that disagrees on either is
+    refused at the handshake by its identity hash."""
+    n, n_l, n_r = 200, 3, 7
+    rng = np.random.default_rng(4)
+    u_l, v_r, d = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
+    rows = run_pair(link_fmu, n, {"delay_steps": n_l, "peer_delay_steps": n_r},
+                    {"delay_steps": n_r, "peer_delay_steps": n_l}, {"u_l": u_l}, {"v_r": v_r, "d": d},
+                    ["v_l", "u_r", "age"])
+    assert np.array_equal(rows["left"][:, 0], np.concatenate([np.zeros(n_l), v_r[:n - n_l]]))
+    assert np.array_equal(rows["right"][:, 1], np.concatenate([np.zeros(n_r), u_l[:n - n_r]]) + d)
+    assert np.array_equal(rows["left"][n_l:, 2], np.full(n - n_l, n_l))
+    assert np.array_equal(rows["right"][n_r:, 2], np.full(n - n_r, n_r))
+    # the right end believes the left waits 4, not 3: both refuse, each naming the other's hash
+    # (the right's string says delay_steps=4,7, the left's 3,7; an end that refuses a HELLO
+    # answers it first, so neither waits out its connect_timeout)
+    errors = run_pair(link_fmu, n, {"delay_steps": n_l, "peer_delay_steps": n_r},
+                      {"delay_steps": n_r, "peer_delay_steps": n_l + 1},
+                      {"u_l": u_l}, {"v_r": v_r, "d": d}, ["v_l"], failing=True)
+    left, right = identity(delay_steps=(n_l, n_r)), identity(delay_steps=(n_l + 1, n_r))
+    assert f"identity hash {right:016x} differs from this end's {left:016x}" in errors["left"], errors
+    assert f"identity hash {left:016x} differs from this end's {right:016x}" in errors["right"], errors
+    assert all("telecosim split" in e for e in errors.values())
+
+
+def test_a_hello_takes_no_part_in_the_clock_estimate(link_fmu):
+    """The HELLO exchange is not emulated (its round trip is the bare socket's), so neither its
+    sample nor an echo of it in DATA feeds the estimate (docs/deploy.md, "The clock offset"):
+    the link's DATA echoes only the peer's DATA, and the first estimate is the DATA round trip
+    (RFC 5905, section 8), which lies between 0 and what the link's clock saw pass from its send
+    to the end of the step that released the answer, less the peer's t_held."""
+    peer = Peer()
+    inst, _ = connect(link_fmu, peer, mode="realtime", peer_timeout=BOUND)  # HELLO answered, echoed
+    inst.step(H)  # DATA 0
+    fields, _, _ = peer.receive()
+    t1 = fields[5]
+    assert fields[2] == DATA and math.isnan(fields[6]) and math.isnan(fields[7])  # no echo of a HELLO
+    assert inst.get("rtt", "offset") == [0.0, 0.0]  # and no sample of its round trip
+    t_send = time.monotonic()
+    held = t_send - t1  # the peer's clock is the link's: what passed since DATA 0 left
+    peer.send(DATA, 0, [2.0], t_send=t_send, t_echo=t1, t_held=held)
+    step_until(inst, lambda: inst.get("received") == [1.0], "took the answer")
+    t4_bound = time.monotonic()
+    rtt, offset = inst.get("rtt", "offset")
+    assert 0.0 < rtt <= (t4_bound - t1) - held + 1e-9
+    assert abs(offset) <= rtt / 2 + 1e-9
+    inst.step(H)  # the DATA sent after the release echo the peer's DATA
+    while math.isnan(fields[6]):
+        fields, _, _ = peer.receive()
+    assert fields[2] == DATA and fields[6] == t_send and fields[7] >= 0.0
+    peer.close()
+    inst.close()
 
 
 def test_offset_on_one_machine_is_within_half_the_round_trip(link_fmu):
@@ -247,8 +307,12 @@ def test_the_emulation_loses_and_reorders_as_its_seeded_draws_say(link_fmu):
     peer = Peer()
     inst, _ = connect(link_fmu, peer, mode="realtime", peer_timeout=BOUND, emulate_delay=delay,
                       emulate_jitter=jitter, emulate_loss=loss, seed=seed)
+    inst.step(H)  # the link's DATA 0, which the peer's packets echo (the clock's round trip)
+    fields, _, _ = peer.receive()
+    arrival = time.monotonic()
     for seq in range(count):
-        peer.send(DATA, seq, [100.0 + seq])
+        now = time.monotonic()
+        peer.send(DATA, seq, [100.0 + seq], t_send=now, t_echo=fields[5], t_held=now - arrival)
     step_until(inst, lambda: sum(inst.get("received", "stale")) == len(kept), "released every kept packet")
     v_l, received, lost, stale, age, link_delay, rtt = inst.get("v_l", "received", "lost", "stale", "age",
                                                                 "delay", "rtt")
@@ -256,7 +320,9 @@ def test_the_emulation_loses_and_reorders_as_its_seeded_draws_say(link_fmu):
     assert stale == stale_expected and received == len(kept) - stale_expected
     assert lost == newest + 1 - received
     # the emulated delay is part of the one measured, which is offset-corrected: the offset's
-    # error is at most rtt/2 (here the Python peer's answer to the HELLO is the only sample)
+    # error is at most rtt/2 (the samples: the peer's packets, each echoing the link's DATA 0;
+    # their round trip includes the emulated leg back, so it is at least its drawn delay)
+    assert rtt >= min(kept)[0] - 1e-9
     assert link_delay >= draws[newest][1] - rtt / 2 - 1e-9
     assert age > 0
     peer.close()
