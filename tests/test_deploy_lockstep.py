@@ -82,6 +82,48 @@ def test_the_split_loop_in_lockstep_is_the_whole_loop(config, tmp_path):
     assert worst(slower, joined) > 1e3 * tolerance
 
 
+def test_the_split_loop_with_two_delays_in_lockstep_is_the_whole_loop(tmp_path):
+    """T1 = 10 ms forward, T2 = 20 ms backward: each end waits its own direction's N (the
+    patient 10, the operator 20), and the joined record is the whole loop's to the loop
+    tolerance (module docstring), as with one delay."""
+    path = CONFIGS_DIR / "eye_surgery.toml"
+    delays = SHORT + ["components.channel.T1=0.01", "components.channel.T2=0.02"]
+    summary, joined = split_run(path, delays, tmp_path)
+    assert summary["status"] == "ok" and summary["rows"] == 301, summary["failed"]
+    result = whole(path, delays)
+    assert worst(result, joined) <= result.system.loop_tolerance
+    assert joined["operator:channel.age"].iloc[-1] == 20 and joined["patient:channel.age"].iloc[-1] == 10
+    # the test tells the directions apart: the whole loop with the delays swapped is far off
+    swapped = whole(path, SHORT + ["components.channel.T1=0.02", "components.channel.T2=0.01"])
+    assert worst(swapped, joined) > 1e3 * result.system.loop_tolerance
+
+
+def test_a_half_whose_delays_are_not_its_peers_is_refused_by_its_identity(tmp_path):
+    """The patient half edited to wait 11 steps where the operator's believes 10: the two
+    identity strings differ in their delay_steps pair, and both halves fail at start-up naming
+    the peer's hash and the fix (split again), the operator's too (the patient answers the
+    HELLO it refuses), long before the connect time-out."""
+    import json
+
+    from click.testing import CliRunner
+
+    from orchestrator.cli import main
+
+    system = load_system(CONFIGS_DIR / "eye_surgery.toml", SHORT)
+    write_halves(split(system, network=free_ports()), tmp_path / "split")
+    patient = tmp_path / "split" / "patient.toml"
+    text = patient.read_text()
+    assert text.count("\ndelay_steps = 10\n") == 1
+    patient.write_text(text.replace("\ndelay_steps = 10\n", "\ndelay_steps = 11\n"))
+    result = CliRunner().invoke(main, ["split-run", str(tmp_path / "split"), "--out",
+                                       str(tmp_path / "out"), "--force"])
+    assert result.exit_code == 1 and "Traceback" not in result.output, result.output
+    failed = {f["side"]: f["error"] for f in json.loads((tmp_path / "out" / "summary.json").read_text())["failed"]}
+    for side in ("operator", "patient"):
+        assert "runs another configuration: its identity hash" in failed[side], failed
+        assert "run both halves written by one `telecosim split`" in failed[side]
+
+
 def test_the_show_runs_the_three_designs_split_in_lockstep(tmp_path):
     figures = show(tmp_path, seconds=0.3, mode="lockstep", network=free_ports())
     assert set(figures) == {"eq4", "certified", "tdpa"}

@@ -38,17 +38,18 @@ def test_the_records_join_by_point_with_the_channel_energy_of_both_ends(tmp_path
     t = np.arange(6) * H
     f_m, f_e = np.sin(50 * t), np.cos(30 * t)
     E_op = half(tmp_path / "operator", 6, {"scattering_l.f_m": f_m, "channel.v_l": f_m},
-                {"delay": np.full(6, 0.01), "lost": np.arange(6.0)}, 2.0 * f_m)
+                {"delay": np.where(t < 2 * H, 0.0, 0.01), "lost": np.arange(6.0),
+                 "rtt": np.where(t < 2 * H, 0.0, 0.02)}, 2.0 * f_m)
     E_pa = half(tmp_path / "patient", 6, {"environment.f_e": f_e, "channel.u_r": f_e},
                 {"delay": np.full(6, 0.012), "lost": np.zeros(6)}, -f_e)
     joint = join({"operator": side("operator", tmp_path / "operator", 0),
                   "patient": side("patient", tmp_path / "patient", 0)})
     names = joint.names
     assert names == ["scattering_l.f_m", "channel.v_l", "operator:channel.delay",
-                     "operator:channel.lost", "environment.f_e", "channel.u_r",
-                     "patient:channel.delay", "patient:channel.lost"]
+                     "operator:channel.lost", "operator:channel.rtt", "environment.f_e",
+                     "channel.u_r", "patient:channel.delay", "patient:channel.lost"]
     np.testing.assert_array_equal(joint.data[:, 0], f_m)  # the rows, unchanged
-    np.testing.assert_array_equal(joint.data[:, 4], f_e)
+    np.testing.assert_array_equal(joint.data[:, 5], f_e)
     # the channel energy: the sum of the two ends' shares (trapezoid of the summed power)
     np.testing.assert_allclose(joint.energy["E:channel"], integrate(t, 2.0 * f_m - f_e),
                                rtol=1e-12, atol=1e-15)
@@ -57,6 +58,7 @@ def test_the_records_join_by_point_with_the_channel_energy_of_both_ends(tmp_path
     s = joint.summary
     assert s["status"] == "ok" and not s["failed"] and s["rows"] == 6
     assert set(s["energy_J"]) == {"operator:channel", "patient:channel", "channel"}
+    # the delay over the points after the first round trip (before it the link says 0)
     assert s["halves"]["operator"]["link"]["delay_mean"] == pytest.approx(0.01, rel=1e-12)
     assert s["halves"]["operator"]["link"]["lost"] == 5.0
     assert s["halves"]["patient"]["link"]["delay_max"] == pytest.approx(0.012, rel=1e-12)

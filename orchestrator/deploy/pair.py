@@ -316,7 +316,8 @@ def _link_figures(side: str, names: list, data) -> dict:
             return np.full(len(data), np.nan)
         return data[:, names.index(name)]
 
-    timed = column("rtt") > 0  # the link's delay is 0 before its first round trip
+    rtt = column("rtt")
+    timed = (rtt > 0) | np.isnan(rtt)  # the link's delay is 0 before its first round trip
     out = {}
     for stat, reduce in (("delay", ("mean", "max")), ("age", ("max",)), ("rtt", ("last",)),
                          ("offset", ("last",)), ("received", ("last",)), ("lost", ("last",)),
