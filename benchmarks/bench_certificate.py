@@ -32,7 +32,7 @@ from orchestrator.analysis.certificate import axis, certify, reflections, sides
 from orchestrator.analysis.scattering import rotation
 from orchestrator.case import analysis_case
 from orchestrator.config import load_document
-from orchestrator.optimize import design_overrides, design_values
+from orchestrator.optimization import design_overrides, design_values
 from orchestrator.stability_map import point, variant
 from orchestrator.system import load_system
 

@@ -29,10 +29,10 @@ from orchestrator.case import load_case
 from orchestrator.analysis.impedance import displayed_impedance
 from orchestrator.analysis.scattering import batch_matrices, supply_matrix
 from orchestrator.config import load_document
-from orchestrator.optimize import box, certified_optimum, family_optimum, swarm_optimum, wave_optimum
-from orchestrator.optimize.classes import _unpack
+from orchestrator.optimization import box, certified_optimum, family_optimum, swarm_optimum, wave_optimum
+from orchestrator.optimization.classes import _unpack
 from orchestrator.analysis.certificate import sides
-from orchestrator.optimize.sampled import SAMPLED_SETS, sampled_optimum
+from orchestrator.optimization.sampled import SAMPLED_SETS, sampled_optimum
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.system import load_system
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.ssp import export_ssp
 from orchestrator.system import ConfigWarning
 from orchestrator.system_fmu import export_fmu

@@ -23,7 +23,7 @@ from .analysis.environment import (MODELS, Environment, EnvironmentModelError, m
 from .analysis.operator import operator_admittance
 from .analysis.scattering import supply_matrix, wave_variables
 from .config import Document
-from .optimize import certified_optimum, family_optimum, wave_optimum
+from .optimization import certified_optimum, family_optimum, wave_optimum
 from .system import System, grid_settings, load_system, optimize_settings
 
 @dataclass(frozen=True)
@@ -45,14 +45,14 @@ class Case:
         return self.T1 + self.T2
 
     def optimum(self, cls: str | None = None, bounds: str | None = None):
-        """The certified optimum of ``B`` for this case (:func:`orchestrator.optimize.certified_optimum`
+        """The certified optimum of ``B`` for this case (:func:`orchestrator.optimization.certified_optimum`
         over ``[grid]``; class and bounds default to ``[optimize]``, ``b_max`` is ``[optimize]``'s)."""
         opt = self.optimize
         return certified_optimum(self.env, self.T, cls or opt["class"], bounds or opt["bounds"],
                                  opt["b_max"], self.grid)
 
     def family_optimum(self, bounds: str | None = None):
-        """The certified family's optimum for this case (:func:`orchestrator.optimize.family_optimum`
+        """The certified family's optimum for this case (:func:`orchestrator.optimization.family_optimum`
         over ``[grid]``; bounds default to ``[optimize]``'s, ``b_max`` is ``[optimize]``'s).
 
         Raises
@@ -64,7 +64,7 @@ class Case:
 
     def wave_optimum(self):
         """Standard wave variables with the ``J``-optimal ``b`` over ``[grid]``
-        (:func:`orchestrator.optimize.wave_optimum`)."""
+        (:func:`orchestrator.optimization.wave_optimum`)."""
         return wave_optimum(self.env, self.T, self.grid)
 
 

@@ -178,7 +178,7 @@ def unwritable(directory: Path) -> str | None:
 
 def write(directory: Path, result, plots: bool = True) -> list:
     """Write CSV, Parquet, summary.json and (optionally) the plots of ``result`` (a
-    :class:`orchestrator.simulate.Result`: its ``times``, ``names``, ``units``, ``data``,
+    :class:`orchestrator.simulation.Result`: its ``times``, ``names``, ``units``, ``data``,
     ``energy`` and ``summary``); return the paths."""
     import pyarrow as pa
     import pyarrow.parquet as pq

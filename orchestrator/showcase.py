@@ -20,8 +20,8 @@ from .analysis.certificate import Certificate, CertificateError, NotLinear, cert
 from .analysis.sampled import sampled_loop
 from .case import analysis_case
 from .config import ConfigError
-from .optimize import design_assignments, design_values
-from .optimize.sampled import SAMPLED_SETS, NoSampledDesign, sampled_optimum
+from .optimization import design_assignments, design_values
+from .optimization.sampled import SAMPLED_SETS, NoSampledDesign, sampled_optimum
 from .system import load_system
 
 

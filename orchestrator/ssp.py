@@ -544,7 +544,7 @@ def import_ssp(path, *, step: float | None = None, config_path=None, force: bool
     -------
     dict
         The config (``simulation``, ``connections``, ``components`` and any keys the annotation
-        restores), ready for :func:`write_config` or :func:`orchestrator.simulate.simulate`.
+        restores), ready for :func:`write_config` or :func:`orchestrator.simulation.simulate`.
 
     Raises
     ------

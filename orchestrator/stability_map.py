@@ -36,8 +36,8 @@ from .analysis.blocks import _scattering_matrix
 from .analysis.sampled import NotLinear, sampled_loop
 from .case import analysis_case
 from .config import ConfigError, Document
-from .optimize.sampled import NoSampledDesign, sampled_optimum
-from .optimize import design_overrides, design_values
+from .optimization.sampled import NoSampledDesign, sampled_optimum
+from .optimization import design_overrides, design_values
 from .system import System, load_system, show_warnings
 
 #: Default round-trip delays (steps): every one up to 7 (the shortest delays fail first on a

@@ -84,7 +84,7 @@ class ConfigWarning(UserWarning):
 def show_warnings(messages) -> None:
     """Show a config's warnings (``System.warnings``, ``Plan.warnings``, an export's), each
     message once, as :class:`ConfigWarning` s: the one place that issues them. Only a top call
-    shows them (:func:`orchestrator.simulate.simulate`, the exports, a command); whatever it
+    shows them (:func:`orchestrator.simulation.simulate`, the exports, a command); whatever it
     calls keeps them as data. The CLI prints each as one ``warning:`` line
     (:func:`orchestrator.cli.common.user_errors`)."""
     for message in dict.fromkeys(messages):
@@ -721,7 +721,7 @@ def grid_settings(doc: Document):
 
 def optimize_settings(doc: Document) -> dict:
     """The ``[optimize]`` section's values, checked, with defaults."""
-    from .optimize.structure import BOUNDS, CLASSES
+    from .optimization.structure import BOUNDS, CLASSES
 
     out = dict(OPTIMIZE_DEFAULTS)
     out["class"] = doc.choice("optimize.class", CLASSES, out["class"])

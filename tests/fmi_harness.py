@@ -318,7 +318,7 @@ def mutate_plan(text: str, rng: random.Random) -> str:
 
 def job_engine(job: dict):
     """Each config of ``job["configs"]`` run by the compiled master (``job["overrides"]``)."""
-    from orchestrator.simulate import simulate
+    from orchestrator.simulation import simulate
 
     for config in job["configs"]:
         result = simulate(config, job.get("overrides", []), engine="compiled", progress=False)

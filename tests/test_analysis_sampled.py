@@ -12,7 +12,7 @@ from orchestrator.analysis.impedance import displayed_impedance
 from orchestrator.analysis.blocks import BLOCKS
 from orchestrator.analysis.sampled import NotLinear, sampled_loop
 from orchestrator.build import fmu_path
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.spec import load_spec
 from orchestrator.system import load_system
 from orchestrator.validate.references import discrete_impedance

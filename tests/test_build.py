@@ -79,7 +79,7 @@ def test_a_damaged_shipped_fmu_is_refused_and_rebuilt(tmp_path, monkeypatch):
     date (run rebuilds it) and loading it unverified-and-damaged is refused with a message."""
 
 
-    from orchestrator.simulate import SimulationError, simulate
+    from orchestrator.simulation import SimulationError, simulate
 
     monkeypatch.setenv("TELECOSIM_FMU_DIR", str(tmp_path / "fmus"))
     built = build.build_component("SpringDamper").fmu
@@ -103,7 +103,7 @@ def test_a_truncated_user_library_is_an_error_not_a_crash(fmu, tmp_path):
     against its size before the loader maps it."""
 
 
-    from orchestrator.simulate import SimulationError, simulate
+    from orchestrator.simulation import SimulationError, simulate
 
     broken = _truncate_binary(fmu("SpringDamper"), tmp_path / "Broken.fmu")
     config = tmp_path / "one.toml"

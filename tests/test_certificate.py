@@ -17,7 +17,7 @@ from orchestrator.analysis.scattering import scattering_matrix, wave_variables, 
 from orchestrator.case import analysis_case
 from orchestrator.config import load_document
 from orchestrator.experiment.stability import long_run
-from orchestrator.optimize import design_assignments, design_overrides, design_values
+from orchestrator.optimization import design_assignments, design_overrides, design_values
 from orchestrator.stability_map import point, variant
 from orchestrator.system import load_system
 

@@ -22,7 +22,7 @@ from orchestrator.analysis.certificate import certify, reflections, sides
 from orchestrator.analysis.scattering import rotation, scattering_matrix, wave_variables
 from orchestrator.case import analysis_case
 from orchestrator.config import load_document
-from orchestrator.optimize.sampled import NoSampledDesign, sampled_optimum
+from orchestrator.optimization.sampled import NoSampledDesign, sampled_optimum
 from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)

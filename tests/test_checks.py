@@ -133,7 +133,7 @@ def test_stable_falls_back_to_a_long_run_for_a_users_fmu(tmp_path, fmu):
 # ---------------------------------------------------------------- passive
 
 def test_passive_holds_for_a_wave_loop_and_fails_with_channel_jitter(tmp_path):
-    from orchestrator.simulate import simulate
+    from orchestrator.simulation import simulate
 
     jitter = ["components.human.frequency=100.0", "components.channel.jitter1=0.003",
               "components.channel.jitter2=0.003", "simulation.stop=2.0"]
@@ -215,12 +215,12 @@ def test_transparency_at_a_frequency_the_human_does_not_excite_is_a_config_error
 # ---------------------------------------------------------------- cost, and what is computed
 
 def test_cost_passes_and_fails_around_J_of_table1(tmp_path, monkeypatch):
-    import orchestrator.simulate
+    import orchestrator.simulation
 
     def no_run(*args, **kwargs):
         raise AssertionError("cost and stable checks must not co-simulate")
 
-    monkeypatch.setattr(orchestrator.simulate, "simulate", no_run)
+    monkeypatch.setattr(orchestrator.simulation, "simulate", no_run)
     path = config(tmp_path, "section5.toml", """
 [checks.cost]
 limit = 2800.0
@@ -245,7 +245,7 @@ def test_cost_of_a_loop_without_scattering_is_a_config_error_at_the_check(tmp_pa
 # ---------------------------------------------------------------- bounded
 
 def test_bounded_reads_peak_rms_and_final_of_the_traces(tmp_path):
-    from orchestrator.simulate import simulate
+    from orchestrator.simulation import simulate
 
     traces = simulate(CONFIGS_DIR / "section5.toml", progress=False)
     peak = float(np.max(np.abs(traces["environment.f_e"])))

@@ -72,9 +72,9 @@ def test_the_command_writes_markdown_json_and_a_bode_plot_per_environment(shippe
 
 
 def test_J_of_each_linear_design_is_the_optimisers(shipped):
-    """Each J equals what orchestrator.optimize returns for the same case (relative 1e-12);
+    """Each J equals what orchestrator.optimization returns for the same case (relative 1e-12);
     direct force reflection's is the trapezoid integral of |Z_e e^{-jwT} - Z_e|^2 on [grid]."""
-    from orchestrator.optimize import certified_optimum, family_optimum, wave_optimum
+    from orchestrator.optimization import certified_optimum, family_optimum, wave_optimum
 
     _, document, _ = shipped
     for name in LOOPS:
@@ -321,7 +321,7 @@ def test_demo_prints_the_best_certified_design_beside_the_papers(fmus, tmp_path)
     the paper's design refused and growing at 20 steps round trip (rho printed to 1e-7), the
     certified one (as printed) decaying at every tried delay."""
     from orchestrator.analysis.certificate import certify, sides
-    from orchestrator.optimize import certified_optimum, design_assignments, design_values
+    from orchestrator.optimization import certified_optimum, design_assignments, design_values
 
     result = CliRunner().invoke(main, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output

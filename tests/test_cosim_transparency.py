@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 from orchestrator.paths import CONFIGS_DIR
 

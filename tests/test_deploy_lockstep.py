@@ -21,7 +21,7 @@ from orchestrator.deploy.pair import run_pair
 from orchestrator.deploy.show import show
 from orchestrator.deploy.split import Network, split, write_halves
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # two processes of seconds each per run

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from orchestrator import simulate as simulate_module
+from orchestrator import simulation as simulate_module
 from orchestrator import timing
 from orchestrator.config import ConfigError
 from orchestrator.experiment.design_run import DesignRun

@@ -19,11 +19,11 @@ from orchestrator.analysis.impedance import displayed_impedance
 from orchestrator.analysis.scattering import rotation, scattering_matrix, supply_matrix, wave_variables
 from orchestrator.cli import main
 from orchestrator.config import ConfigError, load_document
-from orchestrator.optimize import CLASSES, batch_cost, certified_optimum, family, family_optimum, wave_optimum
-from orchestrator.optimize.batch_cost import BatchCost
-from orchestrator.optimize.family import (_arc, _arc_closed, _golden, certifying_supply, family_curve, family_design,
+from orchestrator.optimization import CLASSES, batch_cost, certified_optimum, family, family_optimum, wave_optimum
+from orchestrator.optimization.batch_cost import BatchCost
+from orchestrator.optimization.family import (_arc, _arc_closed, _golden, certifying_supply, family_curve, family_design,
                                           family_matrices)
-from orchestrator.optimize.reference import EDGE
+from orchestrator.optimization.reference import EDGE
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
@@ -98,7 +98,7 @@ def test_family_rows_satisfy_eq4_for_P_c():
 
 
 def structure_phi(M):
-    from orchestrator.optimize.structure import phi_of
+    from orchestrator.optimization.structure import phi_of
 
     return phi_of(M)
 
@@ -368,7 +368,7 @@ def test_applied_family_member_runs_and_displays_eq8(tmp_path):
     """The family optimum of the Section 5 loop at 10 ms each way, applied to the config and
     co-simulated: Z_h estimated from f_m and xdot_m matches eq. (7) with the Tustin-warped
     environment (as tests/test_cosim_transparency.py does for the other designs)."""
-    from orchestrator.simulate import simulate
+    from orchestrator.simulation import simulate
     from orchestrator.transparency import estimate_impedance, multisine_frequencies, scattering_matrix_of
 
     loop = ["simulation.step=0.001", "components.channel.T1=0.01", "components.channel.T2=0.01"]

@@ -22,7 +22,7 @@ from orchestrator.master import run as python_run
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.plan import DIVERGENCE_BOUND, FMUError, Interrupted, SignalError, make_plan
 from orchestrator.results import read
-from orchestrator.simulate import SimulationInterrupted, simulate
+from orchestrator.simulation import SimulationInterrupted, simulate
 from orchestrator.system import ConfigWarning, load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
@@ -232,7 +232,7 @@ def test_an_interrupt_keeps_the_rows_in_both_masters(fmus, monkeypatch):
 
 def test_simulate_raises_an_interrupt_with_the_rows(fmus, monkeypatch):
     """For the API a Ctrl-C stays a KeyboardInterrupt (a script stops), carrying the rows."""
-    import orchestrator.simulate as api
+    import orchestrator.simulation as api
 
     real = api.engine_runner
 

@@ -14,7 +14,7 @@ import scipy.signal
 from orchestrator import identify
 from orchestrator.analysis.environment import make_environment
 from orchestrator.analysis.impedance import displayed_impedance
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.spec import load_spec
 from orchestrator.transparency import multisine_frequencies, scattering_matrix_of
 

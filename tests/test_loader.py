@@ -83,7 +83,7 @@ def test_each_call_validates_once(monkeypatch):
 
 
 def test_the_python_api_shows_a_warning_once(warned):
-    from orchestrator.simulate import simulate
+    from orchestrator.simulation import simulate
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConfigWarning)

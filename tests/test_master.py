@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from orchestrator.cli import main
 from orchestrator.plan import LoopError
 from orchestrator.results import read
-from orchestrator.simulate import SimulationError, engine_runner, simulate
+from orchestrator.simulation import SimulationError, engine_runner, simulate
 from orchestrator.paths import CONFIGS_DIR
 
 SECTION5 = Path(__file__).parent / "data" / "loop.toml"

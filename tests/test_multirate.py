@@ -12,7 +12,7 @@ from orchestrator.engine import run_plan
 from orchestrator.master import run as python_run
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.plan import SignalError, SolveLoop, make_plan
-from orchestrator.simulate import SimulationError, simulate
+from orchestrator.simulation import SimulationError, simulate
 from orchestrator.system import ConfigWarning, load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)

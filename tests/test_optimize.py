@@ -6,8 +6,8 @@ import pytest
 from orchestrator.analysis.cost import Grid, cost
 from orchestrator.analysis.environment import make_environment
 from orchestrator.analysis.scattering import scattering_matrix, supply_matrix
-from orchestrator.optimize import box, certified_optimum, swarm_optimum
-from orchestrator.optimize.structure import b_from_phi, matrices, phi_of, reachable_arcs
+from orchestrator.optimization import box, certified_optimum, swarm_optimum
+from orchestrator.optimization.structure import b_from_phi, matrices, phi_of, reachable_arcs
 
 PE5 = supply_matrix(20.0, 0.0)
 ENV5 = make_environment("SpringDamper", {"k": 500.0, "b": 20.0})
@@ -57,7 +57,7 @@ def test_nonneg_B_beyond_the_diagonal_arc(cls):
     """A supply lacking output passivity (eps_e < 0): where n = P_e^-1 m1 has n1 n2 < 0 the
     non-negative symmetric and full classes reach directions no diagonal B reaches, with a
     B >= 0 (the t-shift of b_from_phi that makes G_12 >= 0) whose eq. (4) M has that direction."""
-    from orchestrator.optimize.structure import first_row, reachable
+    from orchestrator.optimization.structure import first_row, reachable
 
     Pe = supply_matrix(0.1, -1.0)
     beyond = 0
@@ -81,7 +81,7 @@ def test_reference_is_not_beaten_by_random_B(cls, bounds):
     assert best.J == pytest.approx(float(cost(best.M, ENV5, GRID5, T5)), rel=1e-12)
     lower, upper = box(cls, bounds, 100.0)
     rng = np.random.default_rng(0)
-    from orchestrator.optimize.classes import _unpack
+    from orchestrator.optimization.classes import _unpack
     from orchestrator.analysis.scattering import batch_matrices
     M, valid = batch_matrices(_unpack(rng.uniform(lower, upper, (4000, lower.size)), cls), PE5)
     assert np.min(cost(M[valid], ENV5, GRID5, T5)) >= best.J * (1 - 1e-12)

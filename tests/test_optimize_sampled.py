@@ -1,4 +1,4 @@
-"""Design under the sampled-data certificate (orchestrator.optimize.sampled, optimize --certify).
+"""Design under the sampled-data certificate (orchestrator.optimization.sampled, optimize --certify).
 
 Independent checks: the recommended designs' sampled loops (orchestrator.analysis.sampled, the exact
 linear model of the co-simulation) at several delays, the continuous-certified optima of the same
@@ -15,8 +15,8 @@ from orchestrator.analysis import blocks, certificate, sampled
 from orchestrator.case import analysis_case
 from orchestrator.cli import main
 from orchestrator.config import load_document
-from orchestrator.optimize import design_assignments
-from orchestrator.optimize.sampled import MARGIN, SAMPLED_SETS, sampled_optimum
+from orchestrator.optimization import design_assignments
+from orchestrator.optimization.sampled import MARGIN, SAMPLED_SETS, sampled_optimum
 from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)

@@ -24,7 +24,7 @@ from orchestrator.master_choice import engine_runner
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.plan import Interrupted, LateError, make_plan
 from orchestrator.results import summary_realtime
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.system import ConfigWarning, Realtime, load_system
 
 EYE = CONFIGS_DIR / "eye_surgery.toml"  # the shipped loop: multi-rate, an algebraic loop

@@ -24,7 +24,7 @@ EYE = CONFIGS_DIR / "eye_surgery.toml"
 def certified(b, k, cls, bounds):
     """The optimizer called directly on msd.toml with b and k set (the serial reference)."""
     from orchestrator.case import load_case
-    from orchestrator.optimize import certified_optimum
+    from orchestrator.optimization import certified_optimum
 
     case = load_case(load_document(MSD, [f"components.environment.b={b!r}",
                                          f"components.environment.k={k!r}"]))
@@ -111,7 +111,7 @@ def test_evaluate_cost_needs_a_2x2_M(tmp_path, M):
 
 def test_cosim_metrics_equal_a_direct_simulation(tmp_path):
     """Two delays x wave variables: the stored metrics are those of simulate() itself."""
-    from orchestrator.simulate import simulate
+    from orchestrator.simulation import simulate
 
     path = tmp_path / "cosim.toml"
     path.write_text(f"""
@@ -201,7 +201,7 @@ def test_force_growth_separates_growing_from_decaying_records():
 
 def test_the_optimize_task_studies_the_family_and_wave_designs(tmp_path):
     """Issue 20.4: `classes = ["family", "wave"]` (the product's headline designs) over the
-    delay. Each point's outputs are the optimizers' own (orchestrator.optimize family_optimum and
+    delay. Each point's outputs are the optimizers' own (orchestrator.optimization family_optimum and
     wave_optimum called directly on the point's config: the same code, so equal to rounding,
     1e-12 relative); and wave variables are the family's member c = 0 when eps_e = 0, so the
     family's J is never above the wave optimum's (within the search tolerance, 1e-9)."""

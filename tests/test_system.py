@@ -10,7 +10,7 @@ import pytest
 from orchestrator.paths import CONFIGS_DIR
 from orchestrator.plan import Get, Set, SolveLoop, make_plan
 from orchestrator.results import channel_group, power_ports
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.graph import feedthrough_graph, is_loop, strongly_connected, tear
 from orchestrator.system import ConfigWarning, load_system
 
@@ -195,7 +195,7 @@ def test_jacobi_delays_each_connection_by_a_step(fmus, tmp_path):
 def test_jacobi_on_an_algebraic_loop_warns_at_plan_time_and_in_the_summary():
     """The loop is algebraic and Jacobi does not iterate: said before the run, and kept in
     summary.json; the default method solves it and says nothing."""
-    from orchestrator.simulate import simulate
+    from orchestrator.simulation import simulate
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConfigWarning)

@@ -18,7 +18,7 @@ from click.testing import CliRunner
 from orchestrator.cli import main
 from orchestrator.config import ConfigError
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.system import ConfigWarning, load_system
 from orchestrator.system_fmu import export_fmu
 

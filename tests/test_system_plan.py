@@ -16,7 +16,7 @@ import pytest
 from fmi_harness import run_job
 
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.system import ConfigWarning
 from orchestrator.system_fmu import export_fmu
 

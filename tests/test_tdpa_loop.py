@@ -11,7 +11,7 @@ from orchestrator.analysis.sampled import NotLinear, sampled_loop
 from orchestrator.case import load_case
 from orchestrator.config import ConfigError, load_document
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.simulate import simulate
+from orchestrator.simulation import simulate
 from orchestrator.system import load_system
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)

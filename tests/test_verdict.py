@@ -1,4 +1,4 @@
-"""`telecosim demo [CONFIG]`: the verdict on any loop (orchestrator.verdict), against independent
+"""`telecosim demo [CONFIG]`: the verdict on any loop (orchestrator.demo), against independent
 formulas: the static stiffness of docs/analysis.md (k_h = k det M / (det M + k T mu12 mu22)),
 eq. (8) for the RMS relative error, the trapezoid rule for J_e, and the co-simulation for eq. (7)."""
 
@@ -15,7 +15,7 @@ from scipy.integrate import trapezoid
 from orchestrator.analysis.impedance import displayed_impedance_eq8
 from orchestrator.cli import main
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.verdict import BAND_POINTS, verdict
+from orchestrator.demo import BAND_POINTS, verdict
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 

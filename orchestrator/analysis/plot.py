@@ -41,7 +41,7 @@ def bode(path: str | Path, M, env, T: float, w_lo: float, w_hi: float, title: st
 
 def plot_family_curve(path: Path, curve, delta_e: float, best=None, title: str = "", dense=None) -> Path:
     """PNG of the certified family's ``J*(c)`` over ``c / delta_e``: the search's grid
-    (markers), ``dense`` (a finer :func:`~orchestrator.optimize.family.family_curve`, line) when
+    (markers), ``dense`` (a finer :func:`~orchestrator.optimization.family.family_curve`, line) when
     given, the optimum marked."""
     import matplotlib
 

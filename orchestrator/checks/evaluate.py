@@ -2,7 +2,7 @@
 
 A *point* is the config with a check's ``set`` and one value of its ``over`` applied.
 :class:`Point` computes what its checks read, each once and only when one of them asks: the
-co-simulation (:func:`orchestrator.simulate.simulate`, with the signals the checks read added
+co-simulation (:func:`orchestrator.simulation.simulate`, with the signals the checks read added
 to the record), the sampled loop (:func:`orchestrator.analysis.sampled.sampled_loop`) and the
 analysis case (:func:`orchestrator.case.load_case`). A config whose checks are all ``stable``
 and ``cost`` is therefore never co-simulated (unless a loop is not linear: then ``stable`` runs
@@ -69,7 +69,7 @@ class Point:
     def run(self):
         """The co-simulation of the point (partial when it failed: ``result.error``)."""
         if "run" not in self._cache:
-            from ..simulate import simulate
+            from ..simulation import simulate
 
             self.system.record += needed_signals([c for c in self.checks if c.cosim], self.system)
             self._cache["run"] = simulate(self.system, build=False, raise_errors=False,
@@ -220,7 +220,7 @@ def growth_of(result) -> tuple:
 
 
 def _growth(point: Point, o: dict, notes: list) -> dict:
-    from ..simulate import simulate
+    from ..simulation import simulate
 
     system = point.system
     steps = max(1, round(o["run_for"] / system.step))

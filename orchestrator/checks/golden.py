@@ -3,7 +3,7 @@
 A reference is a CSV or Parquet file of ``time`` and the compared signals (one row per
 communication point), written by ``telecosim check --update-golden`` together with its
 *provenance*: the SHA-256 of the effective config (without ``[checks]``,
-:func:`orchestrator.simulate.config_hash`) and its values by dotted key (so that a mismatch names
+:func:`orchestrator.simulation.config_hash`) and its values by dotted key (so that a mismatch names
 the keys that changed), and per instance its FMU, the FMU file's SHA-256 and,
 for FMUs built by telecosim, the hash of the sources it was built from (``sources/build.hash``
 inside the FMU). In a CSV file the provenance is the first line (``# telecosim-golden {json}``),
@@ -105,7 +105,7 @@ def provenance(result) -> dict:
 
 def config_values(data: dict, prefix: str = "") -> dict:
     """The effective config as ``{dotted key: value}``, without ``[checks]`` (what
-    :func:`orchestrator.simulate.config_hash` hashes), so that a mismatch names the keys that
+    :func:`orchestrator.simulation.config_hash` hashes), so that a mismatch names the keys that
     changed."""
     out = {}
     for key, value in data.items():

@@ -374,7 +374,7 @@ class _Runner:
     def _build(self, doc: Document, checks, system) -> None:
         """Build (when their sources changed) the FMUs of every point's components."""
         from ..build import BuildError
-        from ..simulate import build_shipped
+        from ..simulation import build_shipped
 
         points = [load_system(point_document(doc, check.assignments))
                   for check in checks if check.assignments]

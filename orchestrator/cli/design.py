@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 import numpy as np
 
-from ..optimize.structure import BOUNDS, CLASSES, DESIGNS
+from ..optimization.structure import BOUNDS, CLASSES, DESIGNS
 from .common import out_option, overrides_option, user_errors
 
 

@@ -42,7 +42,7 @@ def _report(result, out: Path) -> None:
 
 def _simulate_and_write(config, overrides, out, engine, plots, force=False, realtime=False):
     from ..config import ConfigError
-    from ..simulate import simulate
+    from ..simulation import simulate
     from ..system import load_system
 
     system = load_system(config, overrides)
@@ -150,7 +150,7 @@ def demo(config, out, overrides, engine):
     """
     from ..config import ConfigError
     from ..results import unwritable
-    from ..verdict import verdict
+    from ..demo import verdict
 
     path = EYE_CONFIG if config is None else config
     out = Path(out) if out else (DEMO_OUT if config is None else Path("out") / f"demo_{Path(config).stem}")
@@ -170,7 +170,7 @@ def demo(config, out, overrides, engine):
 
 
 def _print_verdict(v, name: str) -> None:
-    """The verdict (:class:`orchestrator.verdict.Verdict`) as tables."""
+    """The verdict (:class:`orchestrator.demo.Verdict`) as tables."""
     system = v.system
     hsi = next((c for c in system.components.values() if c.builtin == "HSI"), None)
     device = ("the haptic device as built (hsi.scheme = \"zoh\": force held by the DAC)"

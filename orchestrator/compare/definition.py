@@ -35,7 +35,7 @@ import numpy as np
 from ..case import Case, analysis_case
 from ..config import ConfigError, Document, load_document
 from ..experiment.definition import NAME_RE, Design, require_instances
-from ..optimize.structure import BOUNDS
+from ..optimization.structure import BOUNDS
 from ..system import System, load_system, show_warnings
 
 #: The designs compared, in their default order, with what each is: the recipe of

@@ -9,7 +9,7 @@ owns it.
   (:func:`first_peak`, nominal environment) between the grid's low end and the step's Nyquist
   frequency ``pi / h``.
 - **Any constant delay** (:func:`certificate`): the supply the design satisfies eq. (4) for
-  (:func:`orchestrator.optimize.family.certifying_supply`) and the test of Section 2.1 with it.
+  (:func:`orchestrator.optimization.family.certifying_supply`) and the test of Section 2.1 with it.
 - **Disturbance rejection** (:func:`disturbance`): the peak of ``|f_m / d|`` (eqs. 9-12 as
   corrected, docs/analysis.md section 5) over the grid's band, ``M`` normalised for that supply.
 - **The sampled loop** (:func:`stability`, :func:`delay_sweep`): the spectral radius at the
@@ -33,8 +33,8 @@ from ..analysis.dissipativity import Indices, stability_test
 from ..analysis.disturbance import disturbance_peak
 from ..analysis.impedance import static_stiffness
 from ..analysis.sampled import NotLinear, sampled_loop
-from ..optimize.family import certifying_supply
-from ..simulate import simulate
+from ..optimization.family import certifying_supply
+from ..simulation import simulate
 from ..system import load_system
 from ..experiment.stability import assess
 

@@ -175,7 +175,7 @@ def run_pair(directory, out=None, *, realtime: bool = False, engine: str = "auto
     dict
         The joint summary (also written to ``OUT/summary.json``).
     """
-    from ..simulate import build_shipped
+    from ..simulation import build_shipped
     from ..system import load_system
 
     log = log or (lambda line: None)

@@ -17,7 +17,7 @@ The link's settings come from the channel and the step (docs/deploy.md, "Splitti
 - ``mode = "realtime"``: packets used as they arrive; the channel's delay, jitter and loss become
   the receiving end's emulation (``emulate = False``: none, the network's own only).
 - A TdpaChannel's observers go to the ends: ``tdpa`` = its ``lanes``, ``b`` its ``b``.
-- ``session``: the source config's hash (:func:`orchestrator.simulate.config_hash`), which the
+- ``session``: the source config's hash (:func:`orchestrator.simulation.config_hash`), which the
   ends exchange at start-up: halves of different splits refuse each other.
 
 The tables that are about the whole loop (``[checks]``, ``[optimize]``, ``[grid]``,
@@ -35,7 +35,7 @@ import tomlkit
 from ..config import ConfigError
 from ..outputs import record, refuse_foreign
 from ..paths import CONFIGS_DIR
-from ..simulate import config_hash
+from ..simulation import config_hash
 from ..system import System
 
 SIDES = ("operator", "patient")
@@ -186,7 +186,7 @@ def _sides(system: System, at: str) -> dict:
     lonely = [name for name in neighbours if name not in sides]
     if lonely:
         raise doc.error(f"{lonely[0]} is connected to neither end of {at}: it belongs to no side.",
-                        f"components.{lonely[0]}", f"connect it into the loop or remove it.")
+                        f"components.{lonely[0]}", "connect it into the loop or remove it.")
     return sides
 
 

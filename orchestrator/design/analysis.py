@@ -15,7 +15,7 @@ from ..analysis.disturbance import disturbance_peak
 from ..analysis.sampled import sampled_loop
 from ..analysis.scattering import ScatteringError, scattering_matrix, supply_matrix, transformed_supply
 from ..case import load_case
-from ..optimize.family import certifying_supply
+from ..optimization.family import certifying_supply
 from ..system import load_system, show_warnings
 from .inputs import config_indices, grid_check, prepared_cost
 from .records import write_json

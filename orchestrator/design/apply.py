@@ -6,12 +6,12 @@ import os
 from pathlib import Path
 
 from ..config import ConfigError, apply_overrides
-from ..optimize import MODE_PARAMETERS
+from ..optimization import MODE_PARAMETERS
 
 
 def apply_design(config: Path, overrides, values: dict, target: Path) -> Path:
     """Copy ``config`` (with its ``--set`` overrides) to ``target`` with the block parameters
-    ``values`` (:func:`orchestrator.optimize.design_values` of ``B`` and ``theta``, or e.g.
+    ``values`` (:func:`orchestrator.optimization.design_values` of ``B`` and ``theta``, or e.g.
     ``{"mode": "wave", "b": b}``) in both scattering blocks, keeping the file's comments and
     layout; ``.fmu`` paths relative to ``config`` are rewritten relative to ``target``'s folder.
     The parameters the written mode ignores (``MODE_PARAMETERS``: ``b`` in generalized mode,

@@ -135,7 +135,7 @@ def grid_check(M, case) -> GridCheck:
 class Options:
     """What ``telecosim optimize`` is asked beside the config; None: the config's ``[optimize]``
     (``certify``: :func:`orchestrator.design.optimum.default_certificate`, ``margin``:
-    :data:`orchestrator.optimize.sampled.MARGIN`).
+    :data:`orchestrator.optimization.sampled.MARGIN`).
 
     Attributes
     ----------

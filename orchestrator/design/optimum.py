@@ -15,10 +15,10 @@ import numpy as np
 
 from ..analysis.cost import poles_in_band
 from ..analysis.dissipativity import Indices, stability_test
-from ..optimize import certified_optimum, design_values, swarm_optimum
-from ..optimize.family import family_curve, family_optimum, wave_optimum
-from ..optimize.sampled import MARGIN
-from ..optimize.structure import DESIGNS
+from ..optimization import certified_optimum, design_values, swarm_optimum
+from ..optimization.family import family_curve, family_optimum, wave_optimum
+from ..optimization.sampled import MARGIN
+from ..optimization.structure import DESIGNS
 from .inputs import GridCheck, Options, Problem, grid_check, load_problem
 from .records import write_optimum
 from .sampled import optimize_sampled

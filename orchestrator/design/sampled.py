@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..analysis.certificate import CertificateError, NotLinear, Sides, sides
 from ..config import ConfigError
-from ..optimize.sampled import NoSampledDesign, SampledOptimum, sampled_optimum
+from ..optimization.sampled import NoSampledDesign, SampledOptimum, sampled_optimum
 from ..system import load_system
 from .inputs import Problem
 from .records import write_optimum
@@ -37,7 +37,7 @@ class SampledDesign:
 
 def optimize_sampled(problem: Problem, margin: float, apply: bool = False) -> SampledDesign:
     """The smallest ``J`` of the problem's design set that the sampled certificate accepts with
-    ``margin`` (:func:`orchestrator.optimize.sampled.sampled_optimum`); writes the optimum's
+    ``margin`` (:func:`orchestrator.optimization.sampled.sampled_optimum`); writes the optimum's
     record and, with ``apply``, a runnable copy of the config.
 
     Raises

@@ -371,7 +371,7 @@ def _pacing(plan: Plan, pacing) -> tuple | None:
     return struct, lateness, overrun
 
 
-run = run_plan  # the name orchestrator.simulate.engine_runner looks for
+run = run_plan  # the name orchestrator.simulation.engine_runner looks for
 
 
 def available() -> bool:

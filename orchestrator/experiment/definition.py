@@ -19,7 +19,7 @@ import numpy as np
 
 from ..config import Document, load_document
 from ..identify import grid_multisine, samples_per_period
-from ..optimize.structure import BOUNDS, CLASSES
+from ..optimization.structure import BOUNDS, CLASSES
 from ..system import System, load_system, show_warnings
 
 #: Per recipe, the keys a design entry must give besides ``name`` and ``recipe``:

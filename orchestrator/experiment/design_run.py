@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import sys
 
-from ..simulate import build_shipped
+from ..simulation import build_shipped
 from ..timing import Stopwatch
 
 

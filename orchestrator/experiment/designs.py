@@ -20,7 +20,7 @@ from ..analysis.cost import cost_from
 from ..analysis.impedance import displayed_impedance
 from ..analysis.scattering import ScatteringError, rotation, scattering_matrix, wave_variables
 from ..config import Document
-from ..optimize import design_overrides, design_values
+from ..optimization import design_overrides, design_values
 from ..system import CONNECTION_RE
 
 #: Direct force reflection joins, per scattering block, the source of each input to where the

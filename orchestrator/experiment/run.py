@@ -16,7 +16,7 @@ import numpy as np
 
 from ..analysis.sampled import NotLinear, sampled_loop
 from ..case import analysis_case
-from ..simulate import simulate
+from ..simulation import simulate
 from ..system import load_system
 from ..timing import Stopwatch
 from .design_run import DesignRun

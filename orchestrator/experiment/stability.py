@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..simulate import simulate
+from ..simulation import simulate
 
 #: The kick of the long run: the hand holds still, the handle starts at 1 m/s (linear loop: the
 #: size only keeps the response far above the loop solver's absolute tolerance, 1e-10).

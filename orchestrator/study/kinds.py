@@ -3,9 +3,9 @@
 Each kind is a task function ``(config, point, seed, options) -> dict`` (the contract of
 :mod:`orchestrator.study.tasks`). They reach the frequency-domain analysis and the
 co-simulation only through their public APIs (:func:`orchestrator.case.load_case`,
-:func:`orchestrator.optimize.certified_optimum` / :func:`~orchestrator.optimize.swarm_optimum`,
-:func:`~orchestrator.optimize.family_optimum` / :func:`~orchestrator.optimize.wave_optimum`,
-:func:`orchestrator.analysis.cost.cost`, :func:`orchestrator.simulate.simulate`).
+:func:`orchestrator.optimization.certified_optimum` / :func:`~orchestrator.optimization.swarm_optimum`,
+:func:`~orchestrator.optimization.family_optimum` / :func:`~orchestrator.optimization.wave_optimum`,
+:func:`orchestrator.analysis.cost.cost`, :func:`orchestrator.simulation.simulate`).
 
 ``optimize``
     Options: ``classes`` (default ``["diagonal", "symmetric"]``), ``bounds`` (default
@@ -14,8 +14,8 @@ co-simulation only through their public APIs (:func:`orchestrator.case.load_case
     point's seed; swarm size and iterations from the base config's ``[optimize]``),
     ``supply`` (``"sweep"`` default, or ``"lmi"``: how ``(delta_e, eps_e)`` are computed).
     ``classes`` may also hold the designs ``"family"`` (the certified family's optimum,
-    :func:`orchestrator.optimize.family_optimum`, per bounds) and ``"wave"`` (standard wave
-    variables with the ``J``-optimal ``b``, :func:`orchestrator.optimize.wave_optimum`; bounds
+    :func:`orchestrator.optimization.family_optimum`, per bounds) and ``"wave"`` (standard wave
+    variables with the ``J``-optimal ``b``, :func:`orchestrator.optimization.wave_optimum`; bounds
     do not apply); the swarm runs for the classes of ``B`` only.
     Outputs per class ``C`` and bounds ``V``: ``J_C_V`` (certified optimum), ``theta_deg_C_V``,
     ``B_C_V`` (2x2), ``boundary_C_V`` (``family``: also ``c_family_V``; ``wave``: ``J_wave``,
@@ -78,7 +78,7 @@ def _supply(case, method):
 def optimize(config, point, seed, options):
     """Certified optimum of ``B`` per class and bounds at one point (and the swarm's spread)."""
     from ..analysis.cost import prepare
-    from ..optimize import certified_optimum, family_optimum, swarm_optimum, wave_optimum
+    from ..optimization import certified_optimum, family_optimum, swarm_optimum, wave_optimum
 
     case = _case(config)
     settings = case.optimize
@@ -146,7 +146,7 @@ def evaluate_cost(config, point, seed, options):
 
 def cosim(config, point, seed, options):
     """Co-simulate the point's config and reduce the run to metrics."""
-    from ..simulate import simulate
+    from ..simulation import simulate
     from ..transparency import estimate_impedance, multisine_frequencies
 
     out = {}
@@ -217,7 +217,7 @@ def settling_time(times, signal, band: float = 0.02) -> float:
 
 def _with_optimum(config, design):
     """A copy of ``config`` with the certified optimum of ``B``, ``theta`` in both blocks."""
-    from ..optimize import design_assignments, design_values
+    from ..optimization import design_assignments, design_values
     from .definition import apply_point
 
     best = _case(config).optimum(design.get("class"), design.get("bounds"))
@@ -275,7 +275,7 @@ def check(study) -> None:
         raise doc.error(f"unknown option(s) {unknown} for kind {kind!r}.", f"task.{unknown[0]}",
                         f"use {', '.join(sorted(allowed))}.")
     if kind == "optimize":
-        from ..optimize import BOUNDS, CLASSES, DESIGNS
+        from ..optimization import BOUNDS, CLASSES, DESIGNS
 
         for key, names in (("classes", CLASSES + DESIGNS), ("bounds", BOUNDS)):
             given = task.get(key, [])
@@ -305,7 +305,7 @@ def check(study) -> None:
     if kind in ("optimize", "evaluate_cost"):
         _case(apply_first_point(study), study.base_path)   # the base must be an analysis case
     if kind == "cosim":
-        from ..simulate import build_shipped
+        from ..simulation import build_shipped
         from ..system import load_system
 
         system = load_system(apply_first_point(study))
@@ -342,7 +342,7 @@ def _check_cosim(doc, task, system) -> None:
         raise doc.error(f"must be a finite number (s), got {t_from!r}.", "task.t_from",
                         "write t_from = 5.0 (or leave it out: half the run).")
     design = task.get("design", {})
-    from ..optimize import BOUNDS, CLASSES
+    from ..optimization import BOUNDS, CLASSES
 
     if (not isinstance(design, dict) or set(design) - {"class", "bounds"}
             or design.get("class", CLASSES[0]) not in CLASSES

@@ -7,7 +7,7 @@ table's options, and returns the point's outputs: a flat dict of numbers, string
 (stored as JSON). Kinds (``[task] kind``):
 
 ``optimize``
-    The certified optimum of ``B`` per class and bound variant (:mod:`orchestrator.optimize`);
+    The certified optimum of ``B`` per class and bound variant (:mod:`orchestrator.optimization`);
     see :func:`orchestrator.study.kinds.optimize`.
 ``evaluate_cost``
     The cost ``J`` of a given ``M`` (or the config's own ``B``).

@@ -2,7 +2,7 @@
 
 Examples
 --------
->>> from orchestrator.simulate import simulate                      # doctest: +SKIP
+>>> from orchestrator.simulation import simulate                      # doctest: +SKIP
 >>> result = simulate("configs/section5.toml", ["simulation.stop=1.0"])  # doctest: +SKIP
 >>> result["scattering_l.f_m"][-1], result.summary["real_time_factor"]   # doctest: +SKIP
 >>> frame = result.dataframe()                                      # doctest: +SKIP

@@ -20,7 +20,7 @@ import numpy as np
 
 CLASSES = ("diagonal", "symmetric", "full")
 BOUNDS = ("nonneg", "signed")
-#: Design sets that are not classes of ``B`` (:mod:`orchestrator.optimize.family`): only
+#: Design sets that are not classes of ``B`` (:mod:`orchestrator.optimization.family`): only
 #: ``telecosim optimize --class`` and the study kind ``optimize`` offer them; the config's
 #: ``[optimize] class``, ``demo`` and the other study kinds keep to :data:`CLASSES`.
 DESIGNS = ("family", "wave")

@@ -1,6 +1,6 @@
 """Deterministic reference optimiser: a global one-dimensional search over ``phi``.
 
-By the structure result (:mod:`orchestrator.optimize.structure`) ``J(B) = J(phi(B))``, so the
+By the structure result (:mod:`orchestrator.optimization.structure`) ``J(B) = J(phi(B))``, so the
 minimum over a class is the minimum of ``J(phi)`` over the class's reachable arcs. Each arc is
 scanned on ``n_scan`` points clustered towards its (open) ends, then every scan minimum among the
 best ``refine`` is polished with bounded Brent to ``xatol``. The scan is one vectorised

@@ -11,7 +11,7 @@ variables of impedance ``beta = cot(phi) + c`` on the port ``(xdot, f - c xdot)`
 
 so ``c = 0`` is standard wave variables with ``b = beta``.
 
-Public API (parallel to :func:`orchestrator.optimize.certified_optimum`)
+Public API (parallel to :func:`orchestrator.optimization.certified_optimum`)
 ---------------------------------------------------------------------------
 ``family_optimum(env, T, bounds="signed", b_max=100.0, grid=None, supply=None, n_c=N_C) -> FamilyOptimum``
     Certified minimum of ``J`` over the family ``(phi, c)``, ``phi`` in the arc that ``B`` of
@@ -27,7 +27,7 @@ Public API (parallel to :func:`orchestrator.optimize.certified_optimum`)
     The supply of the family (or passivity, ``(0, 0)``) for which ``M`` satisfies eq. (4).
 ``DESIGNS = ("family", "wave")``: the names ``telecosim optimize --class`` accepts besides the
     ``B`` classes (they are not ``B`` classes: the config's ``[optimize] class``, ``demo`` and the
-    study kinds keep to :data:`orchestrator.optimize.structure.CLASSES`).
+    study kinds keep to :data:`orchestrator.optimization.structure.CLASSES`).
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ __all__ = ["DESIGNS", "N_C", "CurvePoint", "FamilyOptimum", "WaveOptimum", "fami
 
 #: Points of the ``c`` grid of the family search (``c = 0`` and ``c = delta_e`` included).
 N_C = 9
-#: ``phi`` scan points per arc and ``c`` (as :func:`orchestrator.optimize.reference.search`).
+#: ``phi`` scan points per arc and ``c`` (as :func:`orchestrator.optimization.reference.search`).
 N_SCAN = 192
 #: Scan minima polished per ``c``; curve minima refined in ``(phi, c)``.
 REFINE = 3
@@ -103,7 +103,7 @@ def _arc_closed(c: float, eps: float, bounds: str) -> tuple[float, float]:
     """:func:`_arc` in closed form (scalar arithmetic, for the local refinement).
 
     Non-negative ``B``: ``(0, pi/2)``. Signed: ``eps cos^2 + sin cos + c sin^2 > 0``
-    (``m1^T P(c)^-1 m1 > 0``), the arc of :func:`orchestrator.optimize.structure.admissible_arc`.
+    (``m1^T P(c)^-1 m1 > 0``), the arc of :func:`orchestrator.optimization.structure.admissible_arc`.
     """
     if bounds == "nonneg":
         return 0.0, math.pi / 2
@@ -169,7 +169,7 @@ def _search_curve(qc: BatchCost, c_values, eps: float, bounds: str, n_scan: int 
                   refine: int = REFINE, xatol: float = XATOL):
     """The certified 1-D search over ``phi`` at every ``c`` at once (scan, then lockstep polish).
 
-    Per ``c`` exactly the rule of :func:`orchestrator.optimize.reference.search`: ``n_scan``
+    Per ``c`` exactly the rule of :func:`orchestrator.optimization.reference.search`: ``n_scan``
     points clustered towards the open ends of the arc, the ``refine`` best local minima of the
     scan polished on their bracket to ``xatol``; a polish that is not better keeps the scan point.
     """
@@ -255,7 +255,7 @@ def _refine(qc: BatchCost, start: CurvePoint, delta: float, eps: float, bounds: 
 # --------------------------------------------------------------------------- results
 @dataclass(frozen=True)
 class FamilyOptimum(Optimum):
-    """The certified family's optimum (:class:`orchestrator.optimize.Optimum` plus the family).
+    """The certified family's optimum (:class:`orchestrator.optimization.Optimum` plus the family).
 
     Extra fields: ``c`` (the assumed input index of the design, ``0 <= c <= delta_e``),
     ``location`` (``"delta_e"``: the paper's eq. (4) design; ``"zero"``: ``c = 0``, standard
@@ -332,7 +332,7 @@ def _c_grid(delta: float, n_c: int) -> np.ndarray:
 def family_design(phi: float, c: float, eps: float, bounds: str = "signed", b_max: float = 100.0):
     """The design of the family member ``(phi, c)``: :class:`~orchestrator.analysis.scattering.Scattering`
     with ``B`` of the class (symmetric for ``signed``, diagonal for ``nonneg``,
-    :func:`orchestrator.optimize.structure.b_from_phi` for ``P(c)``), ``theta`` from eq. (4) with
+    :func:`orchestrator.optimization.structure.b_from_phi` for ``P(c)``), ``theta`` from eq. (4) with
     ``P(c)`` and ``M = R(theta) B``, verified (``W = M^-T P(c) M^-1`` diagonal, ``M^T W M = P(c)``).
 
     Raises
@@ -363,7 +363,7 @@ def family_optimum(env, T: float, bounds: str = "signed", b_max: float = 100.0, 
     """Certified minimum of ``J`` over the family ``(phi, c)``, ``0 <= c <= delta_e``.
 
     Search (docs/analysis.md section 8): the certified 1-D search over ``phi`` of
-    :func:`orchestrator.optimize.certified_optimum` (192-point scan per arc, the 3 best scan
+    :func:`orchestrator.optimization.certified_optimum` (192-point scan per arc, the 3 best scan
     minima polished to 1e-10 rad) at each of ``n_c`` equally spaced ``c`` (``0`` and
     ``delta_e`` included), batched: the curve ``J*(c)``. Then a local refinement over the family
     (:func:`_refine`) from the best ``REFINE_C`` local minima of the curve; an end of the curve
@@ -434,7 +434,7 @@ def wave_optimum(env, T: float, grid: Grid | None = None, supply=None) -> WaveOp
     Wave variables are eq. (4) for the passivity supply ``P_0 = [[0, 1/2], [1/2, 0]]``
     (``theta = 45 deg`` for ``B = diag(sqrt b, 1/sqrt b)``); their first-row direction is
     ``phi = atan(1/b)`` on ``(0, 90 deg)``, so the certified 1-D search of
-    :func:`orchestrator.optimize.reference.search` over that arc gives the optimal ``b = cot phi``.
+    :func:`orchestrator.optimization.reference.search` over that arc gives the optimal ``b = cot phi``.
 
     Examples
     --------

@@ -4,7 +4,7 @@
 for stacks of ``M`` on prepared data with two BLAS products per block of candidates
 (docs/analysis.md, section 8, "The kernel"); :func:`coefficient_rows` gives the two rows of
 coefficients a candidate enters it by, so that a search can build them without building ``M``
-(:mod:`orchestrator.optimize.family`).
+(:mod:`orchestrator.optimization.family`).
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from .analysis.impedance import displayed_impedance, static_stiffness
 from .analysis.plot import finish_impedances
 from .case import load_case
 from .showcase import Design, designs
-from .simulate import build_shipped, simulate
+from .simulation import build_shipped, simulate
 from .system import show_warnings
 from .transparency import estimate_impedance, multisine_frequencies
 
