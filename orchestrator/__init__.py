@@ -7,7 +7,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
 1. **foundation**: :mod:`.paths` (where files live), :mod:`.config` (TOML documents, errors
    that name file, line and key), :mod:`.outputs` (what telecosim wrote, so that it replaces
    nothing else), :mod:`.spec` (component interfaces), :mod:`.fmu` (the one FMU driver),
-   :mod:`.graph` (feedthrough graph, algebraic loops).
+   :mod:`.graph` (feedthrough graph, algebraic loops), :mod:`.packet` (the UDP packet of a
+   deployed loop, docs/deploy.md).
 2. **models**: :mod:`.build` (C components into FMUs), :mod:`.analysis` (scattering algebra,
    ``Z_h``, IF-OFP indices, cost ``J``), :mod:`.optimize` (the search for ``B``),
    :mod:`.identify` (impedances from recorded signals).
@@ -21,7 +22,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
    :mod:`.compare` (designs and baselines side by side, ``telecosim compare``), :mod:`.showcase`
    (the demo's designs with their certificates and stability), :mod:`.verdict` (what the hand
    feels against the environment, for any config: ``telecosim demo [CONFIG]``), :mod:`.stability_map` (each
-   design's spectral radius over delay, rate and device mass, ``telecosim stability``).
+   design's spectral radius over delay, rate and device mass, ``telecosim stability``),
+   :mod:`.device_sim` (the HSI model behind the device port, ``telecosim device-sim``).
 5. **commands**: :mod:`.cli` (``telecosim``).
 """
 
@@ -29,11 +31,11 @@ __version__ = "0.1.0"
 
 #: The layers of the docstring, top (imported by everything) to bottom.
 LAYERS = (
-    ("paths", "config", "outputs", "spec", "fmu", "graph"),
+    ("paths", "config", "outputs", "spec", "fmu", "graph", "packet"),
     ("build", "analysis", "optimize", "identify"),
     ("system", "checks_section", "plan", "master", "engine", "engines", "results", "simulate",
      "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "showcase",
-     "verdict", "stability_map"),
+     "verdict", "stability_map", "device_sim"),
     ("cli", "__main__"),
 )

@@ -28,6 +28,7 @@ COMMANDS = {
     "export-ssp": "ssp:export_ssp_command",
     "import-ssp": "ssp:import_ssp_command",
     "export-fmu": "fmu:export_fmu_command",
+    "device-sim": "device:device_sim",
 }
 
 
