@@ -95,7 +95,9 @@ def source_hash(name, runtime: bool = True) -> str:
     digest = hashlib.sha256()
     generator = Path(__file__).parent / "spec.py"
     common = _common_sources(folder) if runtime else []
-    for path in _sources(folder) + common + [generator, Path(__file__)]:
+    referenced = load_spec(folder / "spec.toml").parameters_of
+    specs = [COMPONENTS_DIR / referenced / "spec.toml"] if referenced else []  # [model] parameters_of
+    for path in _sources(folder) + common + specs + [generator, Path(__file__)]:
         label = (path.relative_to(COMPONENTS_DIR) if path.is_relative_to(COMPONENTS_DIR)
                  else path.relative_to(folder.parent) if path.is_relative_to(folder) else path.name)
         digest.update(str(label).encode())  # the same in a checkout and an installed wheel

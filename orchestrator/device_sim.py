@@ -11,7 +11,7 @@ The exchange (one session per port; ``seq`` numbers the port's steps ``k = 0, 1,
 
 - port -> device ``HELLO``: ``[t0, *parameters]``, the start time and the HSI's parameters
   (:func:`device_parameters`, as the port's config gives them); the device answers ``HELLO``
-  with its measurement at ``t0`` (:data:`MEASUREMENT`).
+  (no values), then ``DATA`` ``seq = -1``: its measurement at ``t0`` (:data:`MEASUREMENT`).
 - port -> device ``DATA`` ``seq = k``: ``[t, h, f_m, f_h]`` (:data:`COMMAND`): the force
   command to hold over ``[t, t + h]``; the device answers ``DATA`` ``seq = k`` with its
   measurement at ``t + h``.
@@ -222,7 +222,7 @@ class DeviceSim:
     def _hello(self, peer, packet: Packet, received) -> None:
         if (self.session is not None and peer == self.peer and self.session.last_seq < 0
                 and self.session.hello == packet.values):  # a repeated HELLO: answer it again
-            self._send(peer, HELLO, 0, self.session.measurement(), received)
+            self._welcome(peer, received)
             return
         if self.session is not None:
             self._end(f"replaced by a HELLO from {_address(peer)}")
@@ -235,7 +235,12 @@ class DeviceSim:
         self.session, self.peer = session, peer
         described = ", ".join(f"{k} = {v:g}" for k, v in session.parameters.items())
         self.log(f"device-sim: session of {_address(peer)} from t0 = {packet.values[0]:g}: {described}")
-        self._send(peer, HELLO, 0, session.measurement(), received)
+        self._welcome(peer, received)
+
+    def _welcome(self, peer, received) -> None:
+        """Answer the HELLO of the session's port: HELLO, then the measurement at t0."""
+        self._send(peer, HELLO, 0, (), received)
+        self._send(peer, DATA, -1, self.session.measurement(), received)
 
     def serve(self, sessions: int = 0) -> Served:
         """Answer packets until ``sessions`` sessions have ended by the port's BYE (0: until

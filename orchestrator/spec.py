@@ -16,6 +16,7 @@ the FMU's own checks (``model_setup``) stay its defence against other importers,
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import re
@@ -118,6 +119,10 @@ class Spec:
     """``variableNamingConvention``: ``flat`` or ``structured`` (``instance.variable``)."""
     fixed_guid: str | None = None
     """The GUID when it is not derived from the spec file (a generated spec)."""
+    parameters_of: str | None = None
+    """``[model] parameters_of``: the shipped component whose parameters this one declares
+    too, by reference (before its own variables, in that component's order): the DevicePort
+    takes the HSI's, so that an operator config swaps one for the other in one line."""
 
     def by_name(self, name: str) -> Variable:
         for variable in self.variables:
@@ -137,6 +142,8 @@ class Spec:
         if self.fixed_guid:
             return self.fixed_guid
         text = self.path.read_bytes() if self.path else self.name.encode()
+        if self.parameters_of:  # the referenced parameters are part of the interface
+            text += load_spec(self.parameters_of).path.read_bytes()
         digest = hashlib.md5(text).hexdigest()
         return f"{{{digest[:8]}-{digest[8:12]}-{digest[12:16]}-{digest[16:20]}-{digest[20:32]}}}"
 
@@ -228,6 +235,7 @@ def _parse_spec(path: Path) -> Spec:
             max=entry.get("max"), min_exclusive=bool(entry.get("min_exclusive", False)),
             depends_when=entry.get("depends_when", [])))
         _check_constraints(path, variables[-1])
+    variables = _referenced_parameters(path, model) + variables
     assign_value_references(variables)
     names = [v.name for v in variables]
     if len(set(names)) != len(names):
@@ -237,7 +245,8 @@ def _parse_spec(path: Path) -> Spec:
         raise SpecError(f"{path}: [model] common must be a list of names of files in components/common")
     spec = Spec(name=model.get("name", path.parent.name), description=model.get("description", ""),
                 variables=variables, can_interpolate_inputs=model.get("can_interpolate_inputs", False),
-                path=path, common=common, can_get_fmu_state=model.get("can_get_fmu_state", True))
+                path=path, common=common, can_get_fmu_state=model.get("can_get_fmu_state", True),
+                parameters_of=model.get("parameters_of"))
     inputs = {v.name for v in spec.of("input")}
     for output in spec.of("output"):
         unknown = set(output.depends) - inputs
@@ -245,6 +254,24 @@ def _parse_spec(path: Path) -> Spec:
             raise SpecError(f"{path}: output {output.name} depends on unknown inputs {sorted(unknown)}")
         output.depends_when = _depends_rules(path, spec, output)
     return spec
+
+
+def _referenced_parameters(path: Path, model: dict) -> list:
+    """Copies of the parameters of the shipped component ``[model] parameters_of`` names
+    (none without it), their Enumerations' types renamed for this model."""
+    source = model.get("parameters_of")
+    if source is None:
+        return []
+    if source not in _component_names() or source == path.parent.name:
+        raise SpecError(f"{path}: [model] parameters_of must name another shipped component "
+                        f"({', '.join(component_names())}), not {source!r}")
+    spec = _shipped_spec(source)
+    if spec.parameters_of:
+        raise SpecError(f"{path}: [model] parameters_of = {source!r} declares its parameters by "
+                        "reference itself: name the component that declares them")
+    name = model.get("name", path.parent.name)
+    return [dataclasses.replace(v, type_name=f"{name}.{v.name}" if v.type_name else "")
+            for v in spec.of("parameter")]
 
 
 def _depends_rules(path: Path, spec: Spec, output: Variable) -> list:

@@ -1,0 +1,16 @@
+/* DevicePort: the HSI's interface with the device behind a UDP socket (see model.c). */
+#include <stdint.h>
+
+#include "packet.h"
+
+#define PORT_MEASURED 4 /* x_m, xdot_m, x_handle, xdot_handle */
+
+typedef struct {
+    PacketLink link;       /* the socket to the device (fd -1: closed) */
+    int open;              /* the session is open: the device answered the HELLO */
+    int fresh;             /* realtime: a step was sent since the answers were last read */
+    int64_t sent;          /* commands sent: the seq of the next one */
+    int64_t seq;           /* the command the measurement answers (-1: the one at t0) */
+    double measured[PORT_MEASURED];
+    double missed;         /* realtime: points at which no new answer had arrived */
+} ModelData;
