@@ -152,7 +152,10 @@ static int open_session(Component *c) {
             next = now + PACKET_HELLO_EVERY;
         }
         rc = packet_link_poll(&m->link, next < deadline ? next : deadline, &p);
-        if (rc < 0) return link_failed(c, "refused the device's answer");
+        if (rc < 0)
+            return link_failed(c, "refused the device's answer to its HELLO (a device speaks the "
+                               "layout of docs/deploy.md, \"A device port\", and hashes its identity "
+                               "string, as telecosim device-sim does)");
         if (m->link.bye) {
             log_error(c, "the device at %s refused the session (BYE in answer to the HELLO): its "
                       "log says why (telecosim device-sim prints it)", m->link.peer_name);
