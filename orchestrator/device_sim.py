@@ -24,9 +24,11 @@ the layout (another version of the HSI's parameters) refuse each other at ``HELL
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import math
 import socket
+import threading
 import time
 from dataclasses import dataclass
 
@@ -244,13 +246,18 @@ class DeviceSim:
 
     def serve(self, sessions: int = 0) -> Served:
         """Answer packets until ``sessions`` sessions have ended by the port's BYE (0: until
-        interrupted). A refused datagram is logged and answered by BYE; on the way out a
+        interrupted or :meth:`stop`). A refused datagram is logged and answered by BYE; on the way out a
         session still open is sent BYE."""
         served = Served()
         expect = {HELLO: self.n_hello, DATA: len(COMMAND), BYE: 0}
         try:
             while not sessions or served.sessions < sessions:
-                data, peer = self.socket.recvfrom(65536)
+                try:
+                    data, peer = self.socket.recvfrom(65536)
+                except OSError:
+                    if self.socket.fileno() == -1:  # closed by stop(), from another thread
+                        break
+                    raise
                 arrival = time.monotonic()
                 try:
                     packet = decode(data, _address(peer), self.hash, expect)
@@ -285,12 +292,32 @@ class DeviceSim:
                     self._send(peer, DATA, packet.seq, answer, received)
         finally:
             if self.session is not None:
-                self._send(self.peer, BYE, max(self.session.last_seq, 0))
+                if self.socket.fileno() != -1:
+                    self._send(self.peer, BYE, max(self.session.last_seq, 0))
                 self._end("stopped: device-sim ends")
         return served
+
+    def stop(self) -> None:
+        """Close the socket: a :meth:`serve` in another thread returns."""
+        self.socket.close()
 
     def close(self) -> None:
         if getattr(self, "socket", None) is not None:
             self.socket.close()
         self.fmu.close()
+
+
+@contextlib.contextmanager
+def serving(fmu_path, host: str = "127.0.0.1"):
+    """device-sim in a thread of this process on a free port of ``host``, for checks and
+    tests: yields the port; stopped on the way out."""
+    sim = DeviceSim(host, 0, fmu_path, log=lambda line: None)
+    thread = threading.Thread(target=sim.serve, daemon=True)
+    thread.start()
+    try:
+        yield sim.address[1]
+    finally:
+        sim.stop()
+        thread.join()
+        sim.close()
 

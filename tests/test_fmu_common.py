@@ -15,11 +15,15 @@ from orchestrator.validate import fmi
 from orchestrator.spec import component_names, load_spec
 
 NAMES = component_names()
+STEPPED = [name for name in NAMES if name not in fmi.NEEDS_A_DEVICE]
+"""The components a test can step alone (a DevicePort needs its device: tests/test_device_port.py)."""
+STATEFUL = [name for name in NAMES if load_spec(name).can_get_fmu_state]
 
 
-def test_all_ten_components_are_covered():
-    assert len(NAMES) == 10
+def test_all_eleven_components_are_covered():
+    assert len(NAMES) == 11
     assert set(fmi.BAD_PARAMETERS) == set(NAMES)
+    assert set(NAMES) - set(STEPPED) == {"DevicePort"} and set(NAMES) - set(STATEFUL) == {"DevicePort"}
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -36,11 +40,12 @@ def test_fmu_layout(fmus, name):
         xml = archive.read("modelDescription.xml").decode()
     assert {"modelDescription.xml", f"binaries/linux64/{name}.so", "sources/build.sh",
             "sources/model.c", "sources/runtime.c"} <= files
+    declared = "true" if name in STATEFUL else "false"  # a DevicePort's device is not its state
     for capability in ("canGetAndSetFMUstate", "canSerializeFMUstate"):
-        assert f'{capability}="true"' in xml
+        assert f'{capability}="{declared}"' in xml
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_standalone_simulation(fmus, name):
     outcome = fmi.check_standalone(fmus[name])
     assert outcome.passed, outcome.detail
@@ -50,7 +55,7 @@ def test_standalone_simulation(fmus, name):
     assert set(outputs) <= set(result.dtype.names)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_two_instances_do_not_interfere(fmus, name):
     outcome = fmi.check_two_instances(fmus[name])
     assert outcome.passed, outcome.detail
@@ -68,13 +73,13 @@ def test_instances_with_different_parameters(fmus):
         stiff.close()
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_reset_returns_to_the_start(fmus, name):
     outcome = fmi.check_reset(fmus[name])
     assert outcome.passed, outcome.detail
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_a_zero_step_changes_nothing(fmus, name):
     """fmi2DoStep with h = 0 (legal in FMI 2.0) must leave the run as it was (the trapezoidal
     blocks once committed their open point there and then integrated the last step twice)."""
@@ -82,14 +87,14 @@ def test_a_zero_step_changes_nothing(fmus, name):
     assert outcome.passed, outcome.detail
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_fmu_state_reproduces_the_run(fmus, name):
     """Get/set and serialise/deserialise restore everything (delay buffers included)."""
     outcome = fmi.check_fmu_state(fmus[name])
     assert outcome.passed, outcome.detail
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_state_restore_after_long_run(fmus, name):
     """Restoring an early state after the internal buffers have grown (and been trimmed)
     still reproduces the continuation bit for bit."""
@@ -106,7 +111,7 @@ def test_bad_parameters_and_inputs(fmus, name):
     assert outcome.data["checked"] == len(fmi.BAD_PARAMETERS[name]) + 3 * len(inputs)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_error_state_needs_reset(fmus, name):
     """After a refused parameter the instance stays refused until fmi2Reset, then works."""
     from fmpy.fmi1 import FMICallException
@@ -126,7 +131,7 @@ def test_error_state_needs_reset(fmus, name):
         inst.close()
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", STEPPED)
 def test_default_inputs_give_finite_outputs(fmus, name):
     with Fmu(fmus[name]) as fmu:
         inst = fmu.instance()

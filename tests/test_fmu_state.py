@@ -16,7 +16,7 @@ import pytest
 from fmi_harness import run_job, split_state, state_layout
 
 from orchestrator.fmu import Fmu
-from orchestrator.spec import component_names
+from orchestrator.spec import component_names, load_spec
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
@@ -43,8 +43,9 @@ COMMON = [{"values": {"state": 9}}, {"values": {"setup_dirty": 2}}, {"values": {
           {"values": {"time": "inf"}}, {"values": {"dr_set[0]": 3}}]
 
 
-def test_every_component_has_crafted_cases():
-    assert set(CASES) == set(component_names())
+def test_every_component_with_a_state_has_crafted_cases():
+    """(A DevicePort has no FMU state: canGetAndSetFMUstate false, tests/test_device_port.py.)"""
+    assert set(CASES) == {name for name in component_names() if load_spec(name).can_get_fmu_state}
 
 
 def _cases(fmu_path, name):

@@ -24,6 +24,7 @@ from test_fmu_state import CASES, _cases
 from test_system_plan import CORRUPTIONS, _after, corrupted, plan_lines
 
 from orchestrator.paths import CONFIGS_DIR
+from orchestrator.validate.fmi import NEEDS_A_DEVICE
 from orchestrator.spec import component_names
 
 pytestmark = pytest.mark.sanitizers
@@ -63,7 +64,12 @@ def _no_findings(proc, done, what):
     assert proc.returncode == 0 and done, f"{what} exited {proc.returncode}:\n{report}"
 
 
-@pytest.mark.parametrize("name", component_names())
+FUZZED = [name for name in component_names() if name not in NEEDS_A_DEVICE]
+"""Every component a call sequence can drive alone (a DevicePort's points need its device;
+its packet code, components/common/packet.c, is the NetworkLink's, fuzzed here)."""
+
+
+@pytest.mark.parametrize("name", FUZZED)
 def test_component_under_sanitizers(asan, tmp_path, name):
     env, folder = asan
     fmu = str(folder / "fmus" / f"{name}.fmu")
@@ -78,7 +84,7 @@ def test_component_under_sanitizers(asan, tmp_path, name):
 
 
 def test_every_component_is_fuzzed():
-    assert set(CASES) == set(component_names())
+    assert set(CASES) == set(FUZZED)
 
 
 def test_system_fmu_under_sanitizers(asan, tmp_path):

@@ -63,6 +63,12 @@ def _good_values(v):
     return good
 
 
+#: Declared items a component takes by reference ([model] parameters_of) and refuses itself,
+#: by value: the DevicePort's scheme trapezoid (an idealised device whose outputs depend on the
+#: forces of the same point; no device behind a port answers that way: docs/components.md).
+REFUSED_ITEMS = {("DevicePort", "scheme"): {1}}
+
+
 @pytest.mark.parametrize("component, variable", DECLARED,
                          ids=[f"{c}.{v.name}" for c, v in DECLARED])
 def test_the_declaration_agrees_with_the_fmu(fmu, component, variable):
@@ -72,8 +78,9 @@ def test_the_declaration_agrees_with_the_fmu(fmu, component, variable):
     path = fmu(component)
     for value in _bad_values(variable):
         assert _rejected(path, variable.name, value), (component, variable.name, value)
+    refused = REFUSED_ITEMS.get((component, variable.name), set())
     for value in _good_values(variable):
-        assert not _rejected(path, variable.name, value), (component, variable.name, value)
+        assert _rejected(path, variable.name, value) == (value in refused), (component, variable.name, value)
 
 
 @pytest.mark.parametrize("override, words", [

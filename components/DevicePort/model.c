@@ -14,7 +14,8 @@
  *
  * The session opens at the first point that needs the device (its first outputs), not in
  * fmi2ExitInitializationMode: the parameters are checked there (as the HSI checks them, with its
- * own code for the sensors and the DAC), the device is reached when the run starts.
+ * own code for the sensors and the DAC), the device is reached when the run starts; an instance
+ * terminated before it ever needed the device does not reach for it (model_terminate).
  * mode lockstep: each step waits for its answer (peer_timeout); realtime: a step sends and goes
  * on, and the first output read of the next point takes the newest answer that has arrived
  * (the last one held when none has; older ones dropped). */
@@ -82,6 +83,8 @@ int model_instantiate(Component *c) {
 }
 
 void model_free(Component *c) { close_session(c); }
+
+void model_terminate(Component *c) { c->m.terminated = 1; }
 
 int model_setup(Component *c) {
     Device checked;
@@ -204,6 +207,7 @@ static int read_arrived(Component *c) {
 
 int model_outputs(Component *c) {
     ModelData *m = &c->m;
+    if (!m->open && m->terminated) return 0; /* never reached its device: the start values stay */
     if (!m->open && open_session(c) != 0) return 1;
     if (m->fresh) {
         m->fresh = 0;

@@ -8,6 +8,7 @@
 typedef struct {
     PacketLink link;       /* the socket to the device (fd -1: closed) */
     int open;              /* the session is open: the device answered the HELLO */
+    int terminated;        /* fmi2Terminate: a session not open is not opened any more */
     int fresh;             /* realtime: a step was sent since the answers were last read */
     int64_t sent;          /* commands sent: the seq of the next one */
     int64_t seq;           /* the command the measurement answers (-1: the one at t0) */

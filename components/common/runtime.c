@@ -222,6 +222,8 @@ __attribute__((weak)) int model_start(Component *c) {
     return 0;
 }
 
+__attribute__((weak)) void model_terminate(Component *c) { (void)c; }
+
 /* ------------------------------------------------------------------ allowed states */
 
 static const char *const STATE_NAMES[] = {"instantiated", "initializationMode", "stepComplete",
@@ -365,6 +367,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
 fmi2Status fmi2Terminate(fmi2Component comp) {
     Component *c = comp;
     CHECK_STATE(c, fmi2Terminate);
+    model_terminate(c);
     /* the final values stay readable: outputs are computed lazily, so compute them now */
     if (!ensure_outputs(c)) return fmi2Error;
     c->state = ST_TERMINATED;

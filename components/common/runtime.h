@@ -109,5 +109,9 @@ void model_free(Component *c);
  * its peer); nonzero after logging: fmi2ExitInitializationMode returns fmi2Error and the
  * instance is in the error state. */
 int model_start(Component *c);
+/* Optional, as above: runs first in fmi2Terminate, before the final outputs are computed, for a
+ * model whose outputs need something outside (a DevicePort that never reached its device does
+ * not reach for it to compute final values). */
+void model_terminate(Component *c);
 
 #endif

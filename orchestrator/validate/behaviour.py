@@ -340,6 +340,31 @@ def check_hsi(path, h: float = H, n: int = 1500) -> Outcome:
                    {"errors": errors})
 
 
+def check_device_port(path, hsi_path, h: float = H, n: int = 500) -> Outcome:
+    """DevicePort in lock-step with device-sim (in a thread, the HSI FMU of ``hsi_path``)
+    behind it: the outputs of the HSI FMU driven by the same forces, bit for bit (the same C
+    model on both sides; every float64 travels as its bits), for each physical device of
+    :data:`SAMPLED_CASES`."""
+    from ..device_sim import MEASUREMENT, serving
+
+    f_h, f_m = hsi_forces(n, h)
+    forces = {"f_h": f_h, "f_m": f_m}
+    differing = []
+    with serving(hsi_path) as port, Fmu(path) as port_fmu, Fmu(hsi_path) as hsi_fmu:
+        for case in SAMPLED_CASES:
+            parameters = {**case, "m_d": 0.4, "b_d": 3.0, "scheme": "zoh"}
+            inst = port_fmu.instance("port", parameters={**parameters, "peer_port": port})
+            got = inst.run(h, list(MEASUREMENT), forces)
+            inst.close()
+            inst = hsi_fmu.instance("hsi", parameters=parameters)
+            expected = inst.run(h, list(MEASUREMENT), forces)
+            inst.close()
+            if not np.array_equal(got, expected):
+                differing.append(_case_label(case))
+    return Outcome(not differing, f"{len(SAMPLED_CASES)} devices bit for bit" if not differing
+                   else f"differ: {', '.join(differing)}")
+
+
 def check_hsi_sampled(path, h: float = H, n: int = 1500) -> Outcome:
     """The physical device (scheme zoh) with each option of :data:`SAMPLED_CASES` against
     :func:`sampled_device_reference`: the measured x_m, xdot_m and the true x_handle,
@@ -514,6 +539,8 @@ def behaviour_checks(name: str, fmus: dict) -> list:
         return [("sine profile, impedance law", lambda: check_human(path))]
     if name == "DelayChannel":
         return [("integer/fractional delays", lambda: check_delay_channel(path))]
+    if name == "DevicePort" and "HSI" in fmus:
+        return [("vs the HSI through device-sim", lambda: check_device_port(path, fmus["HSI"]))]
     if name == "TdpaChannel":
         checks = [("observers, controllers vs reference", lambda: check_tdpa_constant(path))]
         if "DelayChannel" in fmus:

@@ -16,6 +16,10 @@ from ..fmu import Fmu, Instance, replay_from_state
 
 H = 1e-3
 """The communication step of the paper's experiment (1 kHz), used by the checks."""
+NEEDS_A_DEVICE = frozenset({"DevicePort"})
+"""Components whose points need a process at the other end of a socket (the DevicePort's
+device): the generic checks that step an FMU alone leave them out; their behaviour check runs
+them against device-sim (tests/test_device_port.py does the rest)."""
 
 
 @dataclass
@@ -154,6 +158,10 @@ _SCATTERING_BAD = {
 BAD_PARAMETERS = {
     "Human": {"negative mass m_h": ({"m_h": -1.0}, ["m_h"]),
               "profile not an item": ({"profile": 10}, ["profile"])},
+    "DevicePort": {"negative mass m_d": ({"m_d": -0.5}, ["m_d"]),
+                   "scheme trapezoid (no device has it)": ({"scheme": 1}, ["scheme"]),
+                   "peer_port 0": ({"peer_port": 0}, ["peer_port"]),
+                   "connect_timeout 0": ({"connect_timeout": 0.0}, ["connect_timeout"])},
     "HSI": {"negative mass m_d": ({"m_d": -0.5}, ["m_d"]),
             "scheme not an item": ({"scheme": -1}, ["scheme"])},
     "DelayChannel": {"negative delay T1": ({"T1": -0.01}, ["T1"]),

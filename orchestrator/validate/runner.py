@@ -13,10 +13,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .behaviour import behaviour_checks
-from .fmi import (Outcome, check_bad_parameters, check_fmpy_validation, check_fmu_state,
+from .fmi import (NEEDS_A_DEVICE, Outcome, check_bad_parameters, check_fmpy_validation, check_fmu_state,
                   check_reset, check_standalone, check_two_instances, check_zero_step)
 
-def _generic_checks(path):
+def _generic_checks(name, path):
+    if name in NEEDS_A_DEVICE:  # no point without its device: its behaviour check runs one
+        return [("fmpy validation", lambda: check_fmpy_validation(path)),
+                ("bad parameters", lambda: check_bad_parameters(path))]
     return [("fmpy validation", lambda: check_fmpy_validation(path)),
             ("standalone simulation", lambda: check_standalone(path)),
             ("two instances", lambda: check_two_instances(path)),
@@ -78,7 +81,7 @@ def run_validation(names: list[str] | None = None, build: bool = True, progress=
             continue
         fmus[name] = str(path)
     for name in (n for n in names if n in fmus):
-        for label, thunk in _generic_checks(fmus[name]) + behaviour_checks(name, fmus):
+        for label, thunk in _generic_checks(name, fmus[name]) + behaviour_checks(name, fmus):
             row = _run(name, label, thunk)
             rows.append(row)
             emit(row)
