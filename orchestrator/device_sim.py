@@ -201,6 +201,7 @@ class DeviceSim:
                                  "address of this machine with --host") from None
         self.session: Session | None = None
         self.peer = None
+        self._stopping = False
 
     @property
     def address(self) -> tuple:
@@ -252,12 +253,9 @@ class DeviceSim:
         expect = {HELLO: self.n_hello, DATA: len(COMMAND), BYE: 0}
         try:
             while not sessions or served.sessions < sessions:
-                try:
-                    data, peer = self.socket.recvfrom(65536)
-                except OSError:
-                    if self.socket.fileno() == -1:  # closed by stop(), from another thread
-                        break
-                    raise
+                data, peer = self.socket.recvfrom(65536)
+                if self._stopping:  # woken by stop(), from another thread
+                    break
                 arrival = time.monotonic()
                 try:
                     packet = decode(data, _address(peer), self.hash, expect)
@@ -292,14 +290,16 @@ class DeviceSim:
                     self._send(peer, DATA, packet.seq, answer, received)
         finally:
             if self.session is not None:
-                if self.socket.fileno() != -1:
-                    self._send(self.peer, BYE, max(self.session.last_seq, 0))
+                self._send(self.peer, BYE, max(self.session.last_seq, 0))
                 self._end("stopped: device-sim ends")
         return served
 
     def stop(self) -> None:
-        """Close the socket: a :meth:`serve` in another thread returns."""
-        self.socket.close()
+        """Make a :meth:`serve` in another thread return: it is woken by an empty datagram
+        (closing a socket does not wake a thread blocked on it)."""
+        self._stopping = True
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as waker:
+            waker.sendto(b"", self.address)
 
     def close(self) -> None:
         if getattr(self, "socket", None) is not None:

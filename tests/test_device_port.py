@@ -167,6 +167,24 @@ def test_the_port_alone_measures_what_the_hsi_does(fmu, device_sim, parameters, 
     assert np.all(ported[:, 4] == 0.0)
 
 
+def test_reset_and_a_zero_step(fmu, device_sim):
+    """What the generic checks ask of every FMU, with the device: after fmi2Reset (the session
+    ended by BYE, a new one opened at the next point) a run repeats the first, and a step of
+    size 0 (no command sent) changes nothing, bit for bit."""
+    rng = np.random.default_rng(5)
+    forces = {"f_m": rng.normal(0, 1, 200), "f_h": rng.normal(0, 1, 200)}
+    with Fmu(fmu("DevicePort")) as archive:
+        port = port_instance(archive, device_sim)
+        first = port.run(1e-3, OUTPUTS, forces)
+        port.reset()
+        port.initialize(0.0, peer_port=device_sim)
+        before = port.run(1e-3, OUTPUTS, forces, stop=100)
+        port.step(0.0)
+        after = port.run(1e-3, OUTPUTS, forces, start=100)
+        port.close()
+    assert np.array_equal(first, np.vstack([before, after]))
+
+
 def test_realtime_outputs_the_newest_answer(fmu, device_sim):
     """mode = realtime, as fast as the master goes (no pacing): the port does not wait, so a
     point may hold an older answer; whatever the timing, the outputs at point k are the HSI's

@@ -25,8 +25,9 @@ def test_run_validation_passes_for_a_good_fmu(fmu):
 
 
 def test_every_component_has_passing_behaviour_checks(fmus):
-    """validate checks each of the ten components' behaviour, not only the generic FMI part."""
-    assert len(fmus) == 10
+    """validate checks each of the eleven components' behaviour, not only the generic FMI part
+    (the DevicePort's against device-sim, in a thread)."""
+    assert len(fmus) == 11
     for name in fmus:
         checks = behaviour.behaviour_checks(name, fmus)
         assert checks, name
