@@ -7,14 +7,15 @@ packet (:mod:`orchestrator.packet`). This module is such a process whose device 
 FMU itself, driven through fmpy: the same C model, so a loop through the port in lock-step
 gives the record of the loop with the HSI FMU, bit for bit.
 
-The exchange (one session per port; ``seq`` numbers the port's steps ``k = 0, 1, ...``):
+The exchange (one session per port; ``seq`` is the point whose values a packet holds, the
+port's points ``k = 0, 1, ...``, one per step):
 
 - port -> device ``HELLO``: ``[t0, *parameters]``, the start time and the HSI's parameters
   (:func:`device_parameters`, as the port's config gives them); the device answers ``HELLO``
-  (no values), then ``DATA`` ``seq = -1``: its measurement at ``t0`` (:data:`MEASUREMENT`).
+  (no values), then ``DATA`` ``seq = 0``: its measurement at ``t0`` (:data:`MEASUREMENT`).
 - port -> device ``DATA`` ``seq = k``: ``[t, h, f_m, f_h]`` (:data:`COMMAND`): the force
-  command to hold over ``[t, t + h]``; the device answers ``DATA`` ``seq = k`` with its
-  measurement at ``t + h``.
+  command of point ``k``, to hold over ``[t, t + h]``; the device answers ``DATA``
+  ``seq = k + 1``: its measurement at ``t + h``, the point ``k + 1``.
 - port -> device ``BYE`` (no values): the run ended. A device answers a datagram it refuses
   (bad layout, no session) with ``BYE``, and sends ``BYE`` when it stops.
 
@@ -243,7 +244,7 @@ class DeviceSim:
     def _welcome(self, peer, received) -> None:
         """Answer the HELLO of the session's port: HELLO, then the measurement at t0."""
         self._send(peer, HELLO, 0, (), received)
-        self._send(peer, DATA, -1, self.session.measurement(), received)
+        self._send(peer, DATA, 0, self.session.measurement(), received)
 
     def serve(self, sessions: int = 0) -> Served:
         """Answer packets until ``sessions`` sessions have ended by the port's BYE (0: until
@@ -254,7 +255,7 @@ class DeviceSim:
         try:
             while not sessions or served.sessions < sessions:
                 data, peer = self.socket.recvfrom(65536)
-                if self._stopping:  # woken by stop(), from another thread
+                if self._stopping and not data:  # woken by stop(), from another thread
                     break
                 arrival = time.monotonic()
                 try:
@@ -287,7 +288,7 @@ class DeviceSim:
                     self._end("stopped by the model's error")
                     continue
                 if answer is not None:
-                    self._send(peer, DATA, packet.seq, answer, received)
+                    self._send(peer, DATA, packet.seq + 1, answer, received)
         finally:
             if self.session is not None:
                 self._send(self.peer, BYE, max(self.session.last_seq, 0))

@@ -36,20 +36,6 @@ OUTPUTS = list(MEASUREMENT)
 N_HELLO = 1 + len(device_parameters())
 
 
-@pytest.fixture
-def device_sim(fmu):
-    """Start ``telecosim device-sim --port 0`` (a free port); return its port. Stopped (by its
-    pid) after the test."""
-    fmu("HSI")
-    process = subprocess.Popen([sys.executable, "-m", "orchestrator", "device-sim", "--port", "0"],
-                               stderr=subprocess.PIPE, text=True)
-    line = process.stderr.readline()  # the readiness line
-    assert "listening on" in line, line + process.stderr.read()
-    yield int(line.split("listening on ")[1].split()[0].rsplit(":", 1)[1])
-    process.terminate()
-    process.communicate(timeout=30)
-
-
 class FakeDevice:
     """A device in a thread: a UDP socket that answers the port by ``answer(packet)``, a list
     of datagrams to send back (bytes), or nothing. ``received`` keeps every datagram."""
@@ -64,20 +50,20 @@ class FakeDevice:
 
     def _serve(self):
         while True:
-            try:
-                data, peer = self.socket.recvfrom(65536)
-            except OSError:  # closed
+            data, peer = self.socket.recvfrom(65536)
+            if not data:  # close()'s wake-up (a packet is never empty)
                 return
             self.received.append(data)
             packet = decode(data, "port", HASH, {HELLO: N_HELLO, DATA: len(COMMAND), BYE: 0})
             for reply in self.answer(packet):
                 self.socket.sendto(reply, peer)
-            if packet.kind == BYE:
-                return
 
     def close(self):
+        """Stop the thread (an empty datagram wakes it: closing a socket does not) and close."""
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as waker:
+            waker.sendto(b"", ("127.0.0.1", self.port))
+        self.thread.join()
         self.socket.close()
-        self.thread.join(timeout=30)
 
 
 def reply(kind, seq, values=(), to=None, hash=HASH):
@@ -91,9 +77,9 @@ def welcome(packet):
     """The answer of a device at rest: HELLO, its measurement (zeros) at t0, zeros to every
     command."""
     if packet.kind == HELLO:
-        return [reply(HELLO, 0, to=packet), reply(DATA, -1, [0.0] * 4, to=packet)]
+        return [reply(HELLO, 0, to=packet), reply(DATA, 0, [0.0] * 4, to=packet)]
     if packet.kind == DATA:
-        return [reply(DATA, packet.seq, [0.0] * 4, to=packet)]
+        return [reply(DATA, packet.seq + 1, [0.0] * 4, to=packet)]
     return []
 
 
@@ -272,8 +258,9 @@ GOOD_HELLO = reply(HELLO, 0)
     (GOOD_HELLO[:55] + b"\x01", "reserved byte 55"),
     (GOOD_HELLO + bytes(3), "size 59 is not 56 + 8 n"),
     (reply(HELLO, 0, hash=HASH ^ 1), "identity hash"),
-    (reply(DATA, -1, [0.0] * 3), "carries 3 values, this end expects 4"),
-], ids=["short", "version", "magic", "reserved", "size", "hash", "n"])
+    (reply(DATA, 0, [0.0] * 3), "carries 3 values, this end expects 4"),
+    (reply(DATA, 0, [0.0, math.nan, 0.0, 0.0]), "a value is not finite"),
+], ids=["short", "version", "magic", "reserved", "size", "hash", "n", "nan"])
 def test_a_bad_packet_is_a_clear_error(fmu, fake_device, datagram, words):
     device = fake_device(_bad(datagram))
     with Fmu(fmu("DevicePort")) as archive:

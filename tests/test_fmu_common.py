@@ -1,4 +1,5 @@
-"""What importers expect of every FMU, for all ten components.
+"""What importers expect of every FMU, for all twelve components (a DevicePort, which needs its
+device to step, in what needs no step: tests/test_device_port.py steps it).
 
 Each test calls the shared check of ``orchestrator.validate`` (the same as ``telecosim
 validate``) and adds its own assertions. Inputs are deterministic multisines per input.
@@ -17,13 +18,12 @@ from orchestrator.spec import component_names, load_spec
 NAMES = component_names()
 STEPPED = [name for name in NAMES if name not in fmi.NEEDS_A_DEVICE]
 """The components a test can step alone (a DevicePort needs its device: tests/test_device_port.py)."""
-STATEFUL = [name for name in NAMES if load_spec(name).can_get_fmu_state]
 
 
-def test_all_eleven_components_are_covered():
-    assert len(NAMES) == 11
+def test_all_twelve_components_are_covered():
+    assert len(NAMES) == 12
     assert set(fmi.BAD_PARAMETERS) == set(NAMES)
-    assert set(NAMES) - set(STEPPED) == {"DevicePort"} and set(NAMES) - set(STATEFUL) == {"DevicePort"}
+    assert set(NAMES) - set(STEPPED) == {"DevicePort"}
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -40,9 +40,9 @@ def test_fmu_layout(fmus, name):
         xml = archive.read("modelDescription.xml").decode()
     assert {"modelDescription.xml", f"binaries/linux64/{name}.so", "sources/build.sh",
             "sources/model.c", "sources/runtime.c"} <= files
-    declared = "true" if name in STATEFUL else "false"  # a DevicePort's device is not its state
+    stateful = "true" if load_spec(name).can_get_fmu_state else "false"  # a NetworkLink: false
     for capability in ("canGetAndSetFMUstate", "canSerializeFMUstate"):
-        assert f'{capability}="{declared}"' in xml
+        assert f'{capability}="{stateful}"' in xml
 
 
 @pytest.mark.parametrize("name", STEPPED)

@@ -24,12 +24,17 @@ from test_fmu_state import CASES, _cases
 from test_system_plan import CORRUPTIONS, _after, corrupted, plan_lines
 
 from orchestrator.paths import CONFIGS_DIR
-from orchestrator.validate.fmi import NEEDS_A_DEVICE
-from orchestrator.spec import component_names
+from orchestrator.spec import component_names, load_spec
 
 pytestmark = pytest.mark.sanitizers
 
 ENGINE_CONFIGS = ["section5.toml", "eye_surgery.toml", "variants/section5_tdpa_direct.toml"]
+# parameters the random calls leave alone: a NetworkLink looped back to itself answers at once,
+# where random ports and long time-outs would only measure waits for a peer that is not there
+HOLD = {"NetworkLink": {"peer_host": "127.0.0.1", "peer_port": 0, "local_port": 0,
+                        "connect_timeout": 0.2, "peer_timeout": 0.2},
+        "DevicePort": {"peer_host": "127.0.0.1", "local_port": 0, "connect_timeout": 2.0,
+                       "peer_timeout": 2.0}}
 
 
 def _libasan() -> str:
@@ -64,19 +69,19 @@ def _no_findings(proc, done, what):
     assert proc.returncode == 0 and done, f"{what} exited {proc.returncode}:\n{report}"
 
 
-FUZZED = [name for name in component_names() if name not in NEEDS_A_DEVICE]
-"""Every component a call sequence can drive alone (a DevicePort's points need its device;
-its packet code, components/common/packet.c, is the NetworkLink's, fuzzed here)."""
-
-
-@pytest.mark.parametrize("name", FUZZED)
-def test_component_under_sanitizers(asan, tmp_path, name):
+@pytest.mark.parametrize("name", component_names())
+def test_component_under_sanitizers(asan, tmp_path, request, name):
     env, folder = asan
     fmu = str(folder / "fmus" / f"{name}.fmu")
+    hold = HOLD.get(name, {})
+    if name == "DevicePort":  # its device: a device-sim (an ordinary process) on a free port
+        hold = {**hold, "peer_port": request.getfixturevalue("device_sim")}
     results, proc, done = run_job({"kind": "calls", "fmu": fmu, "sequences": 40, "length": 60,
-                                   "seed": 16}, tmp_path, env)
+                                   "seed": 16, "hold": hold}, tmp_path, env)
     _no_findings(proc, done, f"{name}: random FMI calls")
     assert sum(r["refused"] for r in results) > 0  # the illegal calls were made, and refused
+    if not load_spec(name).can_get_fmu_state:  # no state to craft (tests/test_fmu_state.py)
+        return
     results, proc, done = run_job({"kind": "states", "fmu": fmu, "cases": _cases(fmu, name),
                                    "random": 300, "seed": 16}, tmp_path, env)
     _no_findings(proc, done, f"{name}: crafted and flipped states")
@@ -84,7 +89,7 @@ def test_component_under_sanitizers(asan, tmp_path, name):
 
 
 def test_every_component_is_fuzzed():
-    assert set(CASES) == set(FUZZED)
+    assert set(CASES) == {n for n in component_names() if load_spec(n).can_get_fmu_state}
 
 
 def test_system_fmu_under_sanitizers(asan, tmp_path):

@@ -2,12 +2,13 @@
  * xdot_handle) with the device behind a UDP socket: a lab's driver, or `telecosim device-sim`
  * (the HSI model). See docs/deploy.md, "A device port", and docs/components.md.
  *
- * The exchange, in the version-1 packet (components/common/packet.h); seq numbers the port's
- * commands k = 0, 1, ... (one per fmi2DoStep with h > 0: per substep in a fast group):
+ * The exchange, in the version-1 packet (components/common/packet.h); seq is the point whose
+ * values a packet holds, the port's points k = 0, 1, ... counting its fmi2DoSteps with h > 0
+ * (its substeps in a fast group):
  *   port -> device HELLO [t0, the HSI's parameters]; device -> port HELLO (no values), then
- *   DATA seq -1: its measurement at t0;
- *   port -> device DATA seq k [t, h, f_m, f_h] (the command held over [t, t + h]);
- *   device -> port DATA seq k: its measurement at t + h;
+ *   DATA seq 0: its measurement at t0;
+ *   port -> device DATA seq k [t, h, f_m, f_h] (the command of point k, held over [t, t + h]);
+ *   device -> port DATA seq k + 1: its measurement at t + h;
  *   BYE either way: the sender stops (the port's at fmi2FreeInstance or fmi2Reset).
  * Both ends hash the identity string (PROTOCOL, then the names of the three layouts) into every
  * packet, so a device that speaks another layout is refused at the HELLO.
@@ -111,7 +112,7 @@ int model_setup(Component *c) {
 
 int model_state_valid(Component *c) { return state_invalid(c, "a DevicePort has no FMU state"); }
 
-/* a DATA packet of the device: the answer to command p->seq, taken when newer than the one held */
+/* a DATA packet of the device: its measurement at point p->seq, taken when newer than the one held */
 static void take(ModelData *m, const Packet *p) {
     if (p->seq <= m->seq) return; /* stale: an older answer than the one held */
     m->seq = p->seq;
@@ -131,7 +132,7 @@ static int device_stopped(Component *c) {
 }
 
 /* open the session: HELLO with [t0, the device's parameters] every PACKET_HELLO_EVERY until the
- * device answers and its measurement at t0 (DATA seq -1) has arrived, connect_timeout at most */
+ * device answers and its measurement at t0 (DATA seq 0) has arrived, connect_timeout at most */
 static int open_session(Component *c) {
     ModelData *m = &c->m;
     double hello[PACKET_MAX_VALUES], deadline, next;
@@ -142,7 +143,7 @@ static int open_session(Component *c) {
                          PORT_MEASURED) != 0)
         return link_failed(c, "cannot open its socket");
     m->sent = 0;
-    m->seq = -2;
+    m->seq = -1;
     m->missed = 0.0;
     deadline = packet_clock() + R(connect_timeout);
     for (next = packet_clock();;) {
@@ -164,7 +165,7 @@ static int open_session(Component *c) {
                       "log says why (telecosim device-sim prints it)", m->link.peer_name);
             return 1;
         }
-        if (rc == 1 && p.seq == -1) {
+        if (rc == 1 && p.seq == 0) {
             take(m, &p);
             m->open = 1;
             return 0;
@@ -176,7 +177,7 @@ static int open_session(Component *c) {
                           "peer_port", m->link.peer_name, R(connect_timeout), I(peer_port));
             else
                 log_error(c, "the device at %s answered the HELLO but sent no measurement at t0 "
-                          "(DATA seq -1) within %g s (connect_timeout)", m->link.peer_name,
+                          "(DATA seq 0) within %g s (connect_timeout)", m->link.peer_name,
                           R(connect_timeout));
             return 1;
         }
@@ -217,17 +218,17 @@ int model_outputs(Component *c) {
     R(xdot_m) = m->measured[1];
     R(x_handle) = m->measured[2];
     R(xdot_handle) = m->measured[3];
-    R(age) = (double)(m->sent - 1 - m->seq);
+    R(age) = (double)(m->sent - m->seq);
     R(missed) = m->missed;
     R(rtt) = isnan(m->link.rtt) ? 0.0 : m->link.rtt;
     return 0;
 }
 
-/* lockstep: wait for the answer to command k, up to peer_timeout */
+/* lockstep: wait for the answer to command k (the measurement of point k + 1), up to peer_timeout */
 static int wait_answer(Component *c, int64_t k, double t) {
     ModelData *m = &c->m;
     double deadline = packet_clock() + R(peer_timeout);
-    while (m->seq < k) {
+    while (m->seq < k + 1) {
         Packet p;
         int rc = packet_link_poll(&m->link, deadline, &p);
         if (rc < 0) return link_failed(c, "refused the device's answer");

@@ -11,7 +11,7 @@ typedef struct {
     int terminated;        /* fmi2Terminate: a session not open is not opened any more */
     int fresh;             /* realtime: a step was sent since the answers were last read */
     int64_t sent;          /* commands sent: the seq of the next one */
-    int64_t seq;           /* the command the measurement answers (-1: the one at t0) */
+    int64_t seq;           /* the point of the measurement held (0: t0; -1: none yet) */
     double measured[PORT_MEASURED];
     double missed;         /* realtime: points at which no new answer had arrived */
 } ModelData;

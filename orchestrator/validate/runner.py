@@ -19,6 +19,7 @@ from .fmi import (NEEDS_A_DEVICE, Outcome, check_bad_parameters, check_fmpy_vali
 def _generic_checks(name, path):
     if name in NEEDS_A_DEVICE:  # no point without its device: its behaviour check runs one
         return [("fmpy validation", lambda: check_fmpy_validation(path)),
+                ("FMU state", lambda: check_fmu_state(path)),
                 ("bad parameters", lambda: check_bad_parameters(path))]
     return [("fmpy validation", lambda: check_fmpy_validation(path)),
             ("standalone simulation", lambda: check_standalone(path)),
