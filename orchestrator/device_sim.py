@@ -98,6 +98,25 @@ def hello_parameters(values) -> dict:
     return out
 
 
+def _device_fmu(path) -> Fmu:
+    """The HSI FMU at ``path``, checked: built by telecosim, with the HSI's parameters and
+    measurements (DeviceSimError otherwise)."""
+    from .fmu import LoadError
+
+    try:
+        fmu = Fmu(path, verify=True)
+    except (LoadError, ValueError, OSError) as exc:
+        raise DeviceSimError(f"{path} cannot be loaded: {exc}. Fix: give the HSI FMU (telecosim "
+                             "build HSI) or leave --fmu out") from None
+    missing = [name for name in [v.name for v in device_parameters()] + list(MEASUREMENT)
+               if name not in fmu.variables]
+    if missing:
+        fmu.close()
+        raise DeviceSimError(f"{path} is not the HSI: it has no {', '.join(missing)}. Fix: give "
+                             "the HSI FMU (telecosim build HSI) or leave --fmu out")
+    return fmu
+
+
 class Session:
     """One port's session: an HSI instance set up from the port's HELLO and stepped by its
     commands.
@@ -186,7 +205,7 @@ class DeviceSim:
 
     def __init__(self, host: str, port: int, fmu_path, log=print):
         self.log = log
-        self.fmu = Fmu(fmu_path, verify=True)
+        self.fmu = _device_fmu(fmu_path)
         self.hash = fnv1a64(identity())
         self.n_hello = 1 + len(device_parameters())
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -391,3 +391,8 @@ def test_device_sim_reports_a_port_in_use(fmu):
             DeviceSim("127.0.0.1", port, fmu("HSI"))
     finally:
         taken.close()
+
+
+def test_device_sim_refuses_an_fmu_that_is_not_the_hsi(fmu):
+    with pytest.raises(DeviceSimError, match="is not the HSI: it has no m_d.*Fix: "):
+        DeviceSim("127.0.0.1", 0, fmu("SpringDamper"))
