@@ -12,8 +12,8 @@ Files written by :func:`write` into one directory:
     units, and opens directly in pandas, polars, R (arrow), Julia and MATLAB, not only in numpy.
 ``summary.json``
     Config hash, steps, wall time, real-time factor, loop statistics, the energy through each
-    power port and through the channel (final value and minimum), and the error if the run
-    failed.
+    power port and through the channel (final value and minimum), the lateness of a real-time
+    run (``realtime``, :func:`summary_realtime`), and the error if the run failed.
 ``traces.png``, ``energy.png``
     The recorded signals grouped by unit, and the energies (matplotlib, Agg backend).
 
@@ -145,6 +145,25 @@ def summary_energy(series: dict) -> dict:
                        "min": number(e.min()) if len(e) else 0.0} for name, e in series.items()}
 
 
+def summary_realtime(pacing: dict | None) -> dict | None:
+    """A paced run's ``Trace.stats["realtime"]`` in numbers (None: the run was not paced).
+
+    ``points``: the points whose deadline was waited for; ``overruns``: those whose deadline
+    had already passed when the engine came to wait (the previous point's work took longer
+    than ``step / speed``); ``lateness_max``, ``lateness_p99``: the maximum and the 99th
+    percentile (numpy's linear interpolation) of the points' lateness, s (None without a
+    point); ``max_lateness``: the bound (None: none)."""
+    if pacing is None:
+        return None
+    lateness = pacing["lateness"]
+    some = len(lateness) > 0
+    return {"speed": pacing["speed"], "points": len(lateness),
+            "overruns": int(np.count_nonzero(pacing["overrun"])),
+            "lateness_max": float(lateness.max()) if some else None,
+            "lateness_p99": float(np.percentile(lateness, 99)) if some else None,
+            "max_lateness": pacing["max_lateness"]}
+
+
 def unwritable(directory: Path) -> str | None:
     """Why :func:`write` could not write into ``directory`` (None: it can), checked before a
     run so that a run is never lost for want of a place to write it."""
@@ -157,12 +176,15 @@ def unwritable(directory: Path) -> str | None:
     return None
 
 
-def write(directory: Path, times: np.ndarray, names: list, units: list, data: np.ndarray,
-          series: dict, summary: dict, plots: bool = True) -> list:
-    """Write CSV, Parquet, summary.json and (optionally) the plots; return the paths."""
+def write(directory: Path, result, plots: bool = True) -> list:
+    """Write CSV, Parquet, summary.json and (optionally) the plots of ``result`` (a
+    :class:`orchestrator.simulate.Result`: its ``times``, ``names``, ``units``, ``data``,
+    ``energy`` and ``summary``); return the paths."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    times, names, units, data = result.times, result.names, result.units, result.data
+    series, summary = result.energy, result.summary
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     columns = ["time"] + list(names) + list(series)
@@ -181,7 +203,7 @@ def write(directory: Path, times: np.ndarray, names: list, units: list, data: np
     summary_path.write_text(json.dumps(summary, indent=2) + "\n")
     paths = [csv, parquet, summary_path]
     if plots and len(times) > 1:
-        paths += plot(directory, times, names, units, data, series)
+        paths += plot(directory, result)
     return paths
 
 
@@ -196,17 +218,19 @@ def read(directory: Path):
     return frame
 
 
-def plot(directory: Path, times, names, units, data, series) -> list:
-    """``traces.png`` (one panel per unit; none when nothing is recorded) and ``energy.png``
-    (none without power ports); returns the files written."""
+def plot(directory: Path, result) -> list:
+    """``traces.png`` of ``result`` (as for :func:`write`; one panel per unit, none when nothing
+    is recorded) and ``energy.png`` (none without power ports); returns the files written."""
     import matplotlib
 
     matplotlib.use("Agg")
 
+    times, names, units = result.times, result.names, result.units
+
     # a diverged run ends in inf/nan (and values near overflow): plot what is finite and sane
     sane = lambda a: np.where(np.isfinite(a) & (np.abs(a) < 1e150), a, np.nan)  # noqa: E731
-    data = sane(np.asarray(data, dtype=float))
-    series = {k: sane(np.asarray(v, dtype=float)) for k, v in series.items()}
+    data = sane(np.asarray(result.data, dtype=float))
+    series = {k: sane(np.asarray(v, dtype=float)) for k, v in result.energy.items()}
 
     groups = {}
     for k, (name, unit) in enumerate(zip(names, units)):

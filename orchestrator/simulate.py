@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Document, apply_overrides, load_document, located
-from .engines import engine_runner
-from .plan import FMI2_FATAL, FMUError, Interrupted, LoopError, SignalError, make_plan
-from .system import System, system_from_document
+from .config import located
+from .master_choice import engine_runner
+from .plan import FMI2_FATAL, FMUError, Interrupted, LateError, LoopError, SignalError, make_plan
+from .system import System, load_system, show_warnings
 from . import results as _results
 
 
@@ -79,31 +79,8 @@ class Result:
 
     def write(self, directory, plots: bool = True) -> list:
         """Write results.csv, results.parquet, summary.json and the plots into ``directory``."""
-        self.files = _results.write(Path(directory), self.times, self.names, self.units, self.data,
-                                    self.energy, self.summary, plots)
+        self.files = _results.write(Path(directory), self, plots)
         return self.files
-
-
-def load(config, overrides=()) -> System:
-    """Load and validate a system config.
-
-    Parameters
-    ----------
-    config : str, Path, dict or Document
-        A TOML file, or the config already read as a dict (e.g. by a study).
-    overrides : iterable of str
-        ``DOTTED.PATH=VALUE`` overrides.
-    """
-    if isinstance(config, Document):
-        doc = config
-        if overrides:
-            doc.overridden |= apply_overrides(doc.data, overrides)
-    elif isinstance(config, dict):
-        data = json.loads(json.dumps(config))
-        doc = Document(data=data, overridden=apply_overrides(data, overrides))
-    else:
-        doc = load_document(config, overrides)
-    return system_from_document(doc)
 
 
 def _sha256(path: Path) -> str | None:
@@ -125,22 +102,32 @@ def config_hash(system: System) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def build_shipped(system) -> None:
-    """Build (only where the sources changed) the FMUs of the system's shipped components."""
+def build_shipped(*systems, also=()) -> None:
+    """Build (only where the sources changed) the FMUs of the systems' shipped components, and
+    of the shipped components named in ``also`` (one a run puts in itself).
+
+    Raises
+    ------
+    orchestrator.build.BuildError
+        When a component does not compile.
+    """
     from .build import build_component
 
-    for name in sorted({c.builtin for c in system.components.values() if c.builtin}):
+    names = {c.builtin for system in systems for c in system.components.values() if c.builtin}
+    for name in sorted(names | set(also)):
         build_component(name)
 
 
 def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | None = None,
-             build: bool = True, raise_errors: bool = True) -> Result:
+             build: bool = True, raise_errors: bool = True, realtime: bool = False,
+             warn: bool = True) -> Result:
     """Load, validate and co-simulate a system config.
 
     Parameters
     ----------
     config : str, Path, dict, Document or System
-        The system config (a :class:`System` is used as it is).
+        The system config (:func:`orchestrator.system.load_system`; a :class:`System` is used
+        as it is).
     overrides : iterable of str
         ``DOTTED.PATH=VALUE`` overrides.
     engine : {"auto", "compiled", "python"}
@@ -152,30 +139,44 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
     raise_errors : bool
         Raise :class:`SimulationError` when the run fails (its ``result`` holds the rows
         computed before the failure); otherwise return the partial result with ``error`` set.
+    realtime : bool
+        Pace the run to the wall clock as the system's ``[simulation.realtime]`` says
+        (:class:`~orchestrator.system.Realtime`; the compiled master only): the values are
+        those of an unpaced run, the summary's ``realtime`` holds the lateness.
+    warn : bool
+        Show the config's and the plan's warnings (``summary["warnings"]``) once, before the
+        run, as :class:`~orchestrator.system.ConfigWarning` s; False for a caller that runs a
+        config it reports on itself (a check, a study's point, a design of an experiment).
 
     Returns
     -------
     Result
     """
-    system = config if isinstance(config, System) else load(config, overrides)
+    system = load_system(config, overrides)
     if build:
         build_shipped(system)
     for signal in _results.energy_signals(system):
         if signal not in system.record:
             system.record.append(signal)
     plan = make_plan(system)
-    run, engine_name = engine_runner(engine)
+    if warn:  # before the run (a jacobi loop may diverge)
+        show_warnings(system.warnings + plan.warnings)
+    run, engine_name = engine_runner(engine, realtime)
     began = _time.perf_counter()
     error = None
     try:
         plan.instantiate()
-        trace = run(plan, progress)
+        trace = run(plan, progress, pacing=system.realtime) if realtime else run(plan, progress)
         error = trace.error
     except (FMUError, KeyboardInterrupt) as exc:  # while loading: no rows
         from .master import Trace
 
         error = exc if isinstance(exc, FMUError) else Interrupted(0, plan.start)
         trace = Trace(plan.times()[:0], np.zeros((0, len(plan.record))), 0.0, error)
+        if realtime:  # paced, no point reached
+            trace.stats["realtime"] = {"speed": system.realtime.speed, "lateness": np.zeros(0),
+                                       "max_lateness": system.realtime.max_lateness,
+                                       "overrun": np.zeros(0, dtype=bool)}
     finally:
         fatal = error.instance if getattr(error, "status", None) == FMI2_FATAL else None
         plan.free(fatal=(fatal,) if fatal else ())
@@ -199,6 +200,7 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         "real_time_factor": simulated / trace.wall_time if trace.wall_time > 0 else None,
         "steps_per_second": steps / trace.wall_time if trace.wall_time > 0 else None,
         "loops": trace.stats.get("loops", []),
+        "realtime": _results.summary_realtime(trace.stats.get("realtime")),
         "energy_J": _results.summary_energy(series),
         "channel_passive": _passive(series.get("E:channel")),
         "warnings": list(system.warnings) + list(plan.warnings),
@@ -227,6 +229,12 @@ def failure_message(system: System, error: Exception) -> str:
         return at(None, f"{error}.")
     if isinstance(error, LoopError):
         return at("simulation", str(error), error.fix)
+    if isinstance(error, LateError):
+        key = "simulation.realtime.max_lateness"
+        return at(key if doc.get(key) is not None else None, f"{error}.",
+                  "the machine did not keep this pace: lower simulation.realtime.speed (--speed), "
+                  "raise simulation.realtime.max_lateness (--max-lateness), or stop competing "
+                  "processes.")
     key = f"components.{error.instance}"
     component = system.components.get(error.instance)
     if isinstance(error, SignalError):

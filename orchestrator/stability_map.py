@@ -23,20 +23,22 @@ The cost is the eigenvalue problems (``N`` + about 10 states each): the default 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .analysis.certificate import CertificateError, certify, sides
-from .analysis.sampled import NotLinear, _scattering_matrix, sampled_loop
+from .analysis.blocks import _scattering_matrix
+from .analysis.sampled import NotLinear, sampled_loop
 from .case import analysis_case
 from .config import ConfigError, Document
 from .optimize.sampled import NoSampledDesign, sampled_optimum
 from .optimize import design_overrides, design_values
-from .system import System, system_from_document
+from .system import System, load_system, show_warnings
 
 #: Default round-trip delays (steps): every one up to 7 (the shortest delays fail first on a
 #: sampled device), then about log-spaced to 200.
@@ -195,10 +197,10 @@ def _plane(system: System, M, axis: str, values, delays) -> Plane:
     return Plane(axis, tuple(values), tuple(delays), points, certificates, tuple(steps))
 
 
-def _designs(doc: Document, notes: list) -> list:
+def _designs(system: System, notes: list) -> list:
     """``(name, overrides)`` of :data:`DESIGNS` for the config (the family left out, with a
     note, when ``delta_e < 0``)."""
-    case, _, _ = analysis_case(doc)
+    case, Pe, prepared = analysis_case(system)
     optimum = case.optimum()
     out = [("config", ()), ("optimum", tuple(design_overrides(design_values(optimum.B, optimum.theta))))]
     try:
@@ -209,8 +211,7 @@ def _designs(doc: Document, notes: list) -> list:
     b = case.wave_optimum().b
     out.append(("wave_optimum", tuple(design_overrides({"mode": "wave", "b": float(b)}))))
     try:  # the designs of --certify sampled, for the config's own loop
-        cut = sides(system_from_document(doc))
-        _, Pe, prepared = analysis_case(doc)
+        cut = sides(system)
         supply = (-float(Pe[0, 0]), -float(Pe[1, 1]))
         opt = case.optimize
         for name, cls in (("sampled", opt["class"]), ("free", "free")):
@@ -222,12 +223,6 @@ def _designs(doc: Document, notes: list) -> list:
     except (CertificateError, NotLinear) as exc:
         notes.append(f"no sampled designs: {exc}")
     return out
-
-
-def _validated(doc: Document) -> System:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return system_from_document(doc)
 
 
 def check_axes(delays, rates, masses) -> None:
@@ -270,19 +265,20 @@ def stability_map(doc: Document, delays=DELAYS, rates=RATES, masses=MASSES, desi
 
     check_axes(delays, rates, masses)
     start = time.perf_counter()
-    base = _validated(doc)
+    base = load_system(doc)
+    show_warnings(base.warnings)
     _check_loop(doc, base)
     notes = []
     scheme = base.components["hsi"].choice("scheme")
     if scheme == "trapezoid":
         notes.append('hsi.scheme = "trapezoid" is the implicit idealisation no device has; the physical '
                      'device is --set components.hsi.scheme="zoh" (docs/components.md)')
-    chosen = [(n, o) for n, o in _designs(doc, notes) if designs is None or n in designs]
+    chosen = [(n, o) for n, o in _designs(base, notes) if designs is None or n in designs]
     out = StabilityMap(str(doc.path or "<config>"), float(base.step), float(base.components["hsi"].value("m_d")),
                        scheme, [], notes)
     with threadpool_limits(BLAS_THREADS):
         for name, overrides in chosen:
-            system = _validated(doc.with_overrides(overrides))
+            system = load_system(doc, overrides)
             try:
                 M = _scattering_matrix(system.components["scattering_l"])
                 certificate = certify(M, sides(system))
@@ -326,6 +322,17 @@ def plot(path, design: DesignMap, title: str = ""):
     np.atleast_1d(axes)[0].set_title(title or design.label, fontsize=9)
     return _save(fig, path)
 
+
+def write(directory: Path, result: StabilityMap, name: str, plots: bool = True) -> list:
+    """``stability.json`` of ``result`` and (with ``plots``) ``stability_<design>.png`` of each
+    design (titled ``<name>: <label>``, ``name`` the config's file name) into ``directory``;
+    returns the files written."""
+    files = [Path(directory) / "stability.json"]
+    files[0].write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+    if plots:
+        files += [plot(Path(directory) / f"stability_{d.name}.png", d, f"{name}: {d.label}")
+                  for d in result.designs]
+    return files
 
 
 def _where(failure: dict) -> str:

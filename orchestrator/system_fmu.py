@@ -17,7 +17,7 @@ are solved inside it by the same Newton iteration (``engine.c``), bit for bit. T
 - ``modelDescription.xml`` (:func:`orchestrator.spec.model_description` of the generated spec)
   and ``sources/`` (with ``build.sh``).
 
-The interface is the config's ``[export]`` table (:class:`orchestrator.system.Export`): its
+The interface is the config's ``[export]`` table (:class:`orchestrator.export_section.Export`): its
 free inputs (default: every unconnected Real input), its outputs (default: the recorded
 signals) and the parameters it exposes (default: none; a parameter can set several instances'
 parameters at once, e.g. the shared ``M`` of a scattering pair). The FMU runs at the config's
@@ -42,11 +42,11 @@ from .build import (CFLAGS, COMMON_DIR, FMI_HEADER_FILES, FMI_HEADERS, BuildErro
                     compiler_flags, run_compiler)
 from .config import ConfigError
 from .outputs import refuse_replacing_archive
-from .engine import Tables
+from .engine import OpKind, Tables
 from .graph import feedthrough_graph
 from .plan import PERTURBATION, STALL_RATIO, make_plan
 from .spec import Spec, Variable, assign_value_references, c_header, model_description
-from .system import load_system
+from .system import load_system, show_warnings
 
 PLAN_VERSION = 3  # of resources/system.plan (PLAN_VERSION in system_model.c); 3: fast groups
 ENGINE_DIR = Path(__file__).parent / "engine"
@@ -149,7 +149,7 @@ def plan_text(plan, system, spec: Spec, folders: dict) -> str:
     lines.append(f"vrs {len(tables.vrs)} " + " ".join(map(str, tables.vrs)))
     names = [""] * len(tables.vrs)  # the variable of each vrs entry, for the fault messages
     for kind, instance, count, offset in tables.ops:
-        if kind != 2:  # Get/Set (OP_LOOP's offset is its loop)
+        if kind != OpKind.LOOP:  # Get/Set (a loop's offset is its index in the loops)
             real_names = plan.instances[instance].real_names
             for j in range(offset, offset + count):
                 names[j] = real_names.get(tables.vrs[j], f"vr {tables.vrs[j]}")
@@ -196,9 +196,10 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
 
     Parameters
     ----------
-    config : str or Path
-        The system config (TOML), validated first (:func:`orchestrator.system.load_system`);
-        its ``[export]`` table gives the FMU's interface.
+    config : str, Path, dict, Document or System
+        The system config, validated first (:func:`orchestrator.system.load_system`); its
+        ``[export]`` table gives the FMU's interface. Its warnings and the plan's are shown
+        once (:func:`orchestrator.system.show_warnings`).
     target : str or Path
         The ``.fmu`` file to write; one that exists is replaced when telecosim exported it
         (it holds ``resources/system.plan``) or with ``force``.
@@ -224,7 +225,7 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
     system = load_system(config, overrides)
     target = Path(target)
     refuse_replacing_archive(target, "resources/system.plan", b"", force, system.doc.path)
-    stem = Path(str(config)).stem
+    stem = system.doc.path.stem if system.doc.path else "system"
     model = _identifier(stem)
     system = replace(system, record=[p.targets[0] for p in system.export.outputs])
     plan = make_plan(system)
@@ -272,7 +273,7 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
         result = run_compiler(["gcc", *system_flags, f"-I{src}", "-o", str(binary),
                                *[str(src / f) for f in c_files], "-lm", "-ldl"])
         if result.returncode != 0:
-            raise BuildError(f"gcc failed for the system FMU of {config}:\n{result.stderr}")
+            raise BuildError(f"gcc failed for the system FMU of {system.doc.path or '<config>'}:\n{result.stderr}")
         description = model_description(spec, c_files)
         target.parent.mkdir(parents=True, exist_ok=True)
         partial = target.with_name(target.name + ".part")
@@ -292,5 +293,6 @@ def export_fmu(config, target, overrides=(), *, force: bool = False) -> Path:
                     info.compress_type = zipfile.ZIP_DEFLATED
                     archive.writestr(info, data)
         os.replace(partial, target)
+    show_warnings(system.warnings + plan.warnings)
     return target
 

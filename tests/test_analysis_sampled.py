@@ -9,7 +9,8 @@ import pytest
 
 from orchestrator.analysis.environment import make_environment
 from orchestrator.analysis.impedance import displayed_impedance
-from orchestrator.analysis.sampled import BLOCKS, NotLinear, sampled_loop
+from orchestrator.analysis.blocks import BLOCKS
+from orchestrator.analysis.sampled import NotLinear, sampled_loop
 from orchestrator.build import fmu_path
 from orchestrator.simulate import simulate
 from orchestrator.spec import load_spec
@@ -159,13 +160,13 @@ def test_simulate_reproduces_the_cosimulation(config, overrides, more):
 
 
 def test_every_port_of_every_component_is_modelled():
-    from orchestrator.simulate import load
+    from orchestrator.system import load_system
 
     config = {"simulation": {"stop": 0.01, "step": 0.001},
               "components": {name.lower(): {"fmu": name} for name in BLOCKS}}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # every input is unconnected
-        loop = sampled_loop(load(config))
+        loop = sampled_loop(load_system(config))
     for name in BLOCKS:
         ports = {f"{name.lower()}.{v.name}" for v in load_spec(name).variables
                  if v.type == "Real" and v.causality in ("input", "output")}
@@ -303,13 +304,13 @@ def test_displayed_impedance_is_eq7_of_the_discrete_environment():
 
 def component(fmu_name: str, **values):
     """One instance (a system of it alone) with ``values``, for :func:`block`."""
-    from orchestrator.simulate import load
+    from orchestrator.system import load_system
 
     config = {"simulation": {"stop": 0.01, "step": 0.001},
               "components": {"x": {"fmu": fmu_name, **values}}}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # every input is unconnected
-        return load(config).components["x"]
+        return load_system(config).components["x"]
 
 
 @pytest.mark.parametrize("fmu_name, values", [
@@ -326,7 +327,7 @@ def test_device_blocks_reproduce_the_fmu(fmu, fmu_name, values):
     """The block's maps (periodic in k when T_s is several steps) run on random inputs give the
     FMU's outputs point by point. Both compute the same linear maps (scipy's expm against the
     FMU's phi functions): 1e-9 of each output's range."""
-    from orchestrator.analysis.sampled import block
+    from orchestrator.analysis.blocks import block
     from orchestrator.fmu import Fmu
 
     h, n = 0.001, 600

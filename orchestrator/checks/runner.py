@@ -17,7 +17,9 @@ the same task function either way, so the results are the same.
 Folders are searched recursively for ``*.toml`` (hidden folders skipped). A study file is
 skipped (its points are not one system: its base config carries the checks); so is a TOML file
 that is no telecosim config at all (none of ``components``, ``simulation``, ``connections``,
-``checks``), when found in a folder. A config without ``[checks]`` is reported as skipped.
+``checks``), when found in a folder, and a half of a split loop (a config with a NetworkLink,
+``configs/deployed/``: validated, but it runs only with its peer). A config without ``[checks]``
+is reported as skipped.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from pathlib import Path
 from ..config import ConfigError, Document, load_document
 from ..paths import CONFIGS_DIR, resolve_config
 from ..checks_section import Check, point_document
+from ..deploy.split import LINK
+from ..system import load_system, show_warnings
 from .definition import is_study, parse_checks
 from .evaluate import Point, check_to_dict, evaluate
 
@@ -111,7 +115,7 @@ class ConfigReport:
     results: list = field(default_factory=list)
     error: str | None = None         # a config error: nothing was run
     skipped: str | None = None       # why no check was run (a study, no [checks], ...)
-    skipped_kind: str | None = None  # "study", "no checks", "not a config"
+    skipped_kind: str | None = None  # "study", "no checks", "not a config", "half"
     seconds: float = 0.0
     timestamp: str = ""
 
@@ -335,9 +339,12 @@ class _Runner:
             if searched and not any(key in doc.data for key in CONFIG_KEYS):
                 report.skipped, report.skipped_kind = "not a telecosim config", "not a config"
                 return report
-            from .definition import _validated
-
-            system = _validated(doc)
+            system = load_system(doc)
+            show_warnings(system.warnings)
+            if any(c.builtin == LINK for c in system.components.values()):
+                report.skipped, report.skipped_kind = ("a half of a split loop: it runs with its "
+                                                       "peer (telecosim split-run)"), "half"
+                return report
             checks = parse_checks(doc, system)
             if self.update_golden:
                 from .golden import check_replaceable
@@ -366,17 +373,13 @@ class _Runner:
 
     def _build(self, doc: Document, checks, system) -> None:
         """Build (when their sources changed) the FMUs of every point's components."""
-        from ..build import BuildError, build_component
-        from .definition import _validated
+        from ..build import BuildError
+        from ..simulate import build_shipped
 
-        names = {c.builtin for c in system.components.values() if c.builtin}
-        for check in checks:
-            if check.assignments:
-                at = _validated(point_document(doc, check.assignments))
-                names |= {c.builtin for c in at.components.values() if c.builtin}
+        points = [load_system(point_document(doc, check.assignments))
+                  for check in checks if check.assignments]
         try:
-            for name in sorted(names):
-                build_component(name)
+            build_shipped(system, *points)
         except BuildError as exc:
             message, _, fix = str(exc).partition(" Fix: ")  # a BuildError says its own fix
             raise ConfigError(f"cannot build the FMUs: {message}", doc.path, None, None,

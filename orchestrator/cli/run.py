@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import warnings
 from pathlib import Path
 
 import click
@@ -17,16 +16,23 @@ DEMO_OUT = Path("out") / "demo"
 
 def _report(result, out: Path) -> None:
     s = result.summary
-    for warning in s["warnings"]:
-        click.echo(f"warning: {warning}", err=True)
     rate = s["steps_per_second"]
     click.echo(f"{s['steps']} steps of {s['step']:g} s ({s['simulated_time_s']:g} s simulated) in "
-               f"{s['stepping_time_s']:.3g} s with the {s['engine']} engine"
+               f"{s['stepping_time_s']:.3g} s with the {s['engine']} master"
                + (f": {rate:,.0f} steps/s, {s['real_time_factor']:.3g} x real time" if rate else ""))
     channel = s["energy_J"].get("channel")
     if channel and s["channel_passive"] is not None:
         click.echo(f"channel energy E(T) = {channel['final']:.4g} J, min E(t) = {channel['min']:.4g} J"
                    f" ({'passive' if s['channel_passive'] else 'ACTIVE: E(t) < 0'})")
+    paced = s["realtime"]
+    if paced:
+        def ms(value):
+            return "-" if value is None else f"{value * 1e3:.3g} ms"
+
+        bound = "none" if paced["max_lateness"] is None else ms(paced["max_lateness"])
+        click.echo(f"real time at speed {paced['speed']:g}: {paced['points']} points, "
+                   f"{paced['overruns']} overruns, lateness max {ms(paced['lateness_max'])}, "
+                   f"p99 {ms(paced['lateness_p99'])} (bound {bound})")
     removed = s["energy_J"].get("pc")
     if removed and removed["final"] is not None:  # TdpaChannels: E:pc of summary.json
         click.echo(f"passivity controllers removed E_pc(T) = {removed['final']:.4g} J (E_pc_l + E_pc_r "
@@ -34,14 +40,12 @@ def _report(result, out: Path) -> None:
     click.echo(f"wrote {', '.join(p.name for p in result.files)} to {out}")
 
 
-def _simulate_and_write(config, overrides, out, engine, plots, force=False):
+def _simulate_and_write(config, overrides, out, engine, plots, force=False, realtime=False):
     from ..config import ConfigError
-    from ..simulate import load, simulate
-    from ..system import ConfigWarning
+    from ..simulate import simulate
+    from ..system import load_system
 
-    with warnings.catch_warnings():  # the CLI prints them once, in _report
-        warnings.simplefilter("ignore", ConfigWarning)
-        system = load(config, overrides)
+    system = load_system(config, overrides)
     out = system.doc.output_dir(out)  # before the run, so that a bad --out costs no simulation
     from ..results import unwritable
 
@@ -53,9 +57,11 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False):
     from ..results import FILES
 
     refuse_foreign(out, FILES, force, config)
-    with warnings.catch_warnings():  # (plan-time warnings too: they are in the summary)
-        warnings.simplefilter("ignore", ConfigWarning)
-        result = simulate(system, engine=engine, raise_errors=False)
+    from ..deploy.pair import listening
+
+    if listening(system):  # a half of a split loop: say where it waits for its peer
+        click.echo(f"{config}: {listening(system)}", err=True)
+    result = simulate(system, engine=engine, raise_errors=False, realtime=realtime)  # (shows the warnings first)
     interrupted = result.summary["status"] == "interrupted"
     try:
         record(out, result.write(out, plots=plots))
@@ -83,24 +89,42 @@ def _simulate_and_write(config, overrides, out, engine, plots, force=False):
 @click.option("--explain", is_flag=True,
               help="Print the plan (instances and their steps, the point's operations, loops, "
                    "fast groups' substeps) and exit without running.")
+@click.option("--realtime", is_flag=True,
+              help="Pace each communication point to the wall clock (compiled master; "
+                   "[simulation.realtime]); the values are those of an unpaced run.")
+@click.option("--speed", type=float, default=None,
+              help="With --realtime: simulated seconds per wall-clock second (default 1; "
+                   "sets simulation.realtime.speed).")
+@click.option("--max-lateness", type=float, default=None,
+              help="With --realtime: stop at the first point that starts more than this many "
+                   "seconds after its deadline (sets simulation.realtime.max_lateness).")
 @user_errors
-def run(config, out, overrides, engine, no_plots, force, explain):
+def run(config, out, overrides, engine, no_plots, force, explain, realtime, speed, max_lateness):
     """Co-simulate the system CONFIG; write results.csv, results.parquet, summary.json, plots.
 
     FMUs whose sources changed are rebuilt first. Files of those names in OUT that telecosim
-    did not write are not replaced (without --force).
+    did not write are not replaced (without --force). With --realtime the run keeps pace with
+    the wall clock and summary.json records each point's lateness (docs/orchestrator.md).
     """
+    from ..config import ConfigError
+
+    paced = {"speed": speed, "max_lateness": max_lateness}
+    for key, value in paced.items():
+        if value is not None and not realtime:
+            raise ConfigError(f"--{key.replace('_', '-')} paces a run: it needs --realtime.",
+                              f"--{key.replace('_', '-')}", fix="add --realtime, or leave the option out.")
+    overrides = [*overrides, *(f"simulation.realtime.{key}={value!r}" for key, value in paced.items()
+                               if value is not None)]
     if explain:
         from ..plan import explain as explained, make_plan
-        from ..simulate import load
-        from ..system import ConfigWarning
+        from ..system import load_system, show_warnings
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConfigWarning)
-            system = load(config, overrides)
-            click.echo(explained(make_plan(system), system))
+        system = load_system(config, overrides)
+        plan = make_plan(system)
+        show_warnings(system.warnings + plan.warnings)
+        click.echo(explained(plan, system))
         return
-    _simulate_and_write(config, overrides, out, engine, not no_plots, force)
+    _simulate_and_write(config, overrides, out, engine, not no_plots, force, realtime)
 
 
 @click.command("demo")
