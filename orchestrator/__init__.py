@@ -7,7 +7,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
 1. **foundation**: :mod:`.paths` (where files live), :mod:`.config` (TOML documents, errors
    that name file, line and key), :mod:`.outputs` (what telecosim wrote, so that it replaces
    nothing else), :mod:`.spec` (component interfaces), :mod:`.fmu` (the one FMU driver),
-   :mod:`.graph` (feedthrough graph, algebraic loops), :mod:`.timing` (seconds per stage).
+   :mod:`.graph` (feedthrough graph, algebraic loops), :mod:`.timing` (seconds per stage),
+   :mod:`.packet` (the UDP packet of a deployed loop, docs/deploy.md).
 2. **models**: :mod:`.build` (C components into FMUs), :mod:`.analysis` (scattering algebra,
    ``Z_h``, IF-OFP indices, cost ``J``), :mod:`.optimization` (the search for ``B``),
    :mod:`.identify` (impedances from recorded signals).
@@ -25,7 +26,8 @@ this list (``tests/test_layers.py`` checks it, and that no two modules import ea
    (the demo's designs with their certificates and stability), :mod:`.demo` (what the hand
    feels against the environment, for any config: ``telecosim demo [CONFIG]``), :mod:`.stability_map` (each
    design's spectral radius over delay, rate and device mass, ``telecosim stability``),
-   :mod:`.deploy` (a loop split over a network: ``telecosim split``, ``telecosim split-run``).
+   :mod:`.deploy` (a loop split over a network: ``telecosim split``, ``telecosim split-run``),
+   :mod:`.device_sim` (the HSI model behind the device port, ``telecosim device-sim``).
 5. **commands**: :mod:`.cli` (``telecosim``).
 
 The public API is this package's namespace, a flat one as python-control's: ``import
@@ -39,12 +41,12 @@ __version__ = "0.1.0"
 
 #: The layers of the docstring, top (imported by everything) to bottom.
 LAYERS = (
-    ("paths", "config", "outputs", "spec", "fmu", "graph", "timing"),
+    ("paths", "config", "outputs", "spec", "fmu", "graph", "timing", "packet"),
     ("build", "analysis", "optimization", "identify"),
     ("system", "checks_section", "export_section", "plan", "master", "engine", "master_choice",
      "results", "simulation", "transparency"),
     ("case", "validate", "ssp", "system_fmu", "study", "checks", "experiment", "compare", "design",
-     "showcase", "demo", "stability_map", "deploy"),
+     "showcase", "demo", "stability_map", "deploy", "device_sim"),
     ("cli", "__main__"),
 )
 

@@ -30,6 +30,7 @@ COMMANDS = {
     "export-fmu": "fmu:export_fmu_command",
     "split": "deploy:split",
     "split-run": "deploy:split_run",
+    "device-sim": "device:device_sim",
 }
 
 
