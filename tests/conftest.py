@@ -1,6 +1,9 @@
 """Shared fixtures: FMUs are built on demand, once per test session (incrementally), and
 opened through the package's one FMU driver (:mod:`orchestrator.fmu`)."""
 
+import subprocess
+import sys
+
 import pytest
 
 from orchestrator.build import build_all, build_component
@@ -66,3 +69,17 @@ _settings.register_profile("ci", derandomize=True, database=None, deadline=None,
                            print_blob=True)
 _settings.register_profile("explore", derandomize=False, deadline=None)
 _settings.load_profile(__import__("os").environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture
+def device_sim(fmu):
+    """Start ``telecosim device-sim --port 0`` (a free port); return its port. Stopped (by its
+    pid) after the test."""
+    fmu("HSI")
+    process = subprocess.Popen([sys.executable, "-m", "orchestrator", "device-sim", "--port", "0"],
+                               stderr=subprocess.PIPE, text=True)
+    line = process.stderr.readline()  # the readiness line
+    assert "listening on" in line, line + process.stderr.read()
+    yield int(line.split("listening on ")[1].split()[0].rsplit(":", 1)[1])
+    process.terminate()
+    process.communicate(timeout=30)

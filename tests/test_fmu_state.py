@@ -17,6 +17,7 @@ from fmi_harness import run_job, split_state, state_layout
 
 from orchestrator.fmu import Fmu
 from orchestrator.spec import component_names, load_spec
+from orchestrator.validate.fmi import NEEDS_A_DEVICE
 
 pytestmark = pytest.mark.slow  # seconds per test: outside `pytest -m "not slow"` (docs/ci.md)
 
@@ -62,7 +63,8 @@ def test_a_component_without_fmu_state_refuses_every_state_function(fmus, name):
         assert not fmu.description.coSimulation.canGetAndSetFMUstate
         assert not fmu.description.coSimulation.canSerializeFMUstate
         inst = fmu.instance()
-        inst.step(1e-3)
+        if name not in NEEDS_A_DEVICE:  # a DevicePort steps with its device: test_device_port.py
+            inst.step(1e-3)
         for call in (inst.slave.getFMUstate, lambda: inst.slave.deSerializeFMUstate(b"TCSIMST3" + bytes(64))):
             with pytest.raises(FMICallException):
                 call()

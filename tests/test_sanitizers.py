@@ -32,7 +32,9 @@ ENGINE_CONFIGS = ["section5.toml", "eye_surgery.toml", "variants/section5_tdpa_d
 # parameters the random calls leave alone: a NetworkLink looped back to itself answers at once,
 # where random ports and long time-outs would only measure waits for a peer that is not there
 HOLD = {"NetworkLink": {"peer_host": "127.0.0.1", "peer_port": 0, "local_port": 0,
-                        "connect_timeout": 0.2, "peer_timeout": 0.2}}
+                        "connect_timeout": 0.2, "peer_timeout": 0.2},
+        "DevicePort": {"peer_host": "127.0.0.1", "local_port": 0, "connect_timeout": 2.0,
+                       "peer_timeout": 2.0}}
 
 
 def _libasan() -> str:
@@ -68,11 +70,14 @@ def _no_findings(proc, done, what):
 
 
 @pytest.mark.parametrize("name", component_names())
-def test_component_under_sanitizers(asan, tmp_path, name):
+def test_component_under_sanitizers(asan, tmp_path, request, name):
     env, folder = asan
     fmu = str(folder / "fmus" / f"{name}.fmu")
+    hold = HOLD.get(name, {})
+    if name == "DevicePort":  # its device: a device-sim (an ordinary process) on a free port
+        hold = {**hold, "peer_port": request.getfixturevalue("device_sim")}
     results, proc, done = run_job({"kind": "calls", "fmu": fmu, "sequences": 40, "length": 60,
-                                   "seed": 16, "hold": HOLD.get(name, {})}, tmp_path, env)
+                                   "seed": 16, "hold": hold}, tmp_path, env)
     _no_findings(proc, done, f"{name}: random FMI calls")
     assert sum(r["refused"] for r in results) > 0  # the illegal calls were made, and refused
     if not load_spec(name).can_get_fmu_state:  # no state to craft (tests/test_fmu_state.py)
