@@ -297,9 +297,9 @@ static int receive_one(PacketLink *link) {
         return -1;
     }
     if (p.hash != link->hash) {
-        /* a HELLO is answered first, so that the peer refuses this end as clearly (else it
-         * would wait for its connect_timeout and say that nobody answered) */
-        if (p.kind == PACKET_HELLO) packet_link_send(link, PACKET_HELLO, 0, NULL, 0);
+        /* a HELLO is answered by BYE (no point sent) first, so that the peer refuses this end
+         * as clearly (else it would wait out its connect_timeout and say that nobody answered) */
+        if (p.kind == PACKET_HELLO) packet_link_send(link, PACKET_BYE, -1, NULL, 0);
         snprintf(link->error, sizeof link->error, "the peer at %s (%s) runs another configuration: "
                  "its identity hash %016llx differs from this end's %016llx; run both halves "
                  "written by one `telecosim split`", sender, link->peer_name,
