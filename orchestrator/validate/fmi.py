@@ -212,6 +212,7 @@ BAD_PARAMETERS = {
                      "mode not an item": ({"mode": 0}, ["mode"]),
                      "scheme not an item": ({"scheme": 3}, ["scheme"])},
     "NetworkLink": {"delay_steps < 1": ({"delay_steps": 0}, ["delay_steps"]),
+                    "peer_delay_steps < 0": ({"peer_delay_steps": -1}, ["peer_delay_steps"]),
                     "step <= 0": ({"step": 0.0}, ["step"]),
                     "tdpa not an item": ({"tdpa": 4}, ["tdpa"]),
                     "b <= 0": ({"tdpa": 3, "b": -1.0}, ["b"]),
