@@ -20,9 +20,9 @@
  *
  * The connection is made in fmi2ExitInitializationMode (the HELLO exchange, connect_timeout),
  * which compares the identity hashes of the ends: FNV-1a 64 of session, step, mode, both
- * directions' delay_steps (the left end's first), tdpa and the value count. fmi2FreeInstance and fmi2Reset send BYE. A link holds
- * the network, which no FMU state can capture: the spec says can_get_fmu_state = false. See
- * docs/components.md (NetworkLink) and docs/deploy.md. */
+ * directions' delay_steps (the left end's first), tdpa and the value count. fmi2FreeInstance
+ * and fmi2Reset send BYE. A link holds the network, which no FMU state can capture: the spec
+ * says can_get_fmu_state = false. See docs/components.md (NetworkLink) and docs/deploy.md. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

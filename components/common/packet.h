@@ -14,7 +14,8 @@
  *                         HELLO: of the peer's HELLO; DATA and BYE: of the peer's DATA
  *   40     8    t_held   float64: from that packet's delivery (DATA: its release from the
  *                         emulation) to this send, s (NaN: none)
- *   48     2    n        uint16: number of values (HELLO and BYE: 0)
+ *   48     2    n        uint16: number of values (a NetworkLink's HELLO and BYE: 0; a
+ *                         DevicePort's HELLO: its device's parameters, docs/deploy.md)
  *   50     6    reserved zero
  *   56     8n   values   float64[n]
  *
