@@ -4,8 +4,9 @@ baseline, in one run.
 1. **The link.** Two NetworkLink ends (fmpy instances, ``mode = "lockstep"``,
    ``delay_steps = 1``: each step waits for the peer's packet of the step before) over
    loopback, each end in a process of its own (two programs and two interpreters, as deployed;
-   no GIL shared) and, for comparison, in two threads of this process (fmpy's calls release
-   the GIL while an end waits); the wall time of each step (set the input, read the outputs,
+   no GIL shared), once where the system puts them and once each on a core of its own
+   (``sched_setaffinity``, as a lab gives each side a core), and, for comparison, in two
+   threads of this process (fmpy's calls release the GIL while an end waits); the wall time of each step (set the input, read the outputs,
    ``fmi2DoStep``) and the link's own ``rtt`` output. Beside it the same loop with one
    DelayChannel (``T1 = T2 = h``: the same one-step delay) in this process, through the same
    calls; the links' delivered values must equal the channel's bit for bit.
@@ -97,9 +98,12 @@ def timed_loop(inst, inputs: dict, outputs: list) -> tuple:
     return rows, seconds
 
 
-def link_end(fmu_path: str, end: str, ports: dict, inputs: dict) -> dict:
+def link_end(fmu_path: str, end: str, ports: dict, inputs: dict, cpu: int | None = None) -> dict:
     """One NetworkLink end in lock-step, N = 1, against its peer on loopback (a process's or a
-    thread's work): its delivered value, its rtt output and the time of each point."""
+    thread's work; on the core ``cpu`` alone when given): its delivered value, its rtt output
+    and the time of each point."""
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     other = "right" if end == "left" else "left"
     delivered = "v_l" if end == "left" else "u_r"
     with Fmu(fmu_path) as archive:
@@ -111,11 +115,13 @@ def link_end(fmu_path: str, end: str, ports: dict, inputs: dict) -> dict:
             "seconds": seconds}
 
 
-def link_pair(fmu_path: str, inputs: dict, executor) -> dict:
-    """Both ends at once on ``executor`` (two workers): {end: link_end's figures}."""
+def link_pair(fmu_path: str, inputs: dict, executor, cpus=(None, None)) -> dict:
+    """Both ends at once on ``executor`` (two workers), the left end on the core ``cpus[0]``,
+    the right on ``cpus[1]`` (None: where the system puts it): {end: link_end's figures}."""
     ports = dict(zip(("left", "right"), free_ports(2)))
     with executor as pool:
-        futures = {end: pool.submit(link_end, fmu_path, end, ports, inputs[end]) for end in ports}
+        futures = {end: pool.submit(link_end, fmu_path, end, ports, inputs[end], cpu)
+                   for end, cpu in zip(ports, cpus)}
         return {end: future.result() for end, future in futures.items()}
 
 
@@ -134,6 +140,18 @@ def rtt_figures(rtt) -> dict:
             "max": float(have.max()), "last": float(have[-1])}
 
 
+def variants() -> list:
+    """How the two link ends run: (name, executor, the cores of the left and the right end):
+    two processes where the system puts them, two processes on a core each (the first two this
+    process may use; left out on one core), two threads of this process."""
+    spawn = multiprocessing.get_context("spawn")
+    cores = sorted(os.sched_getaffinity(0))
+    out = [("processes", ProcessPoolExecutor(2, mp_context=spawn), (None, None))]
+    if len(cores) >= 2:
+        out.append(("processes, a core each", ProcessPoolExecutor(2, mp_context=spawn), tuple(cores[:2])))
+    return out + [("threads", ThreadPoolExecutor(2), (None, None))]
+
+
 def bench_link(steps: int) -> dict:
     rng = np.random.default_rng(1)
     u_l, v_r, d = rng.standard_normal(steps), rng.standard_normal(steps), rng.standard_normal(steps)
@@ -143,16 +161,15 @@ def bench_link(steps: int) -> dict:
         channel = archive.instance("channel", {"T1": H, "T2": H})
         rows, seconds = timed_loop(channel, {"u_l": u_l, "v_r": v_r, "d": d}, ["v_l", "u_r"])
         channel.close()
-    out = {"steps": steps, "in_process": {"step": step_figures(seconds)}}
-    spawn = multiprocessing.get_context("spawn")
-    for how, executor in (("processes", ProcessPoolExecutor(2, mp_context=spawn)),
-                          ("threads", ThreadPoolExecutor(2))):
-        ends = link_pair(link_path, inputs, executor)
-        out[how] = {
-            "bit_identical": bool(np.array_equal(ends["left"]["delivered"], rows[:, 0])
-                                  and np.array_equal(ends["right"]["delivered"], rows[:, 1])),
-            **{end: {"step": step_figures(f["seconds"]), "rtt": rtt_figures(f["rtt"]),
-                     "offset": f["offset"]} for end, f in ends.items()}}
+    out = {"steps": steps, "in_process": {"step": step_figures(seconds)}, "variants": []}
+    for how, executor, cpus in variants():
+        ends = link_pair(link_path, inputs, executor, cpus)
+        out["variants"].append(how)
+        same = (np.array_equal(ends["left"]["delivered"], rows[:, 0])
+                and np.array_equal(ends["right"]["delivered"], rows[:, 1]))
+        out[how] = {"cores": cpus, "bit_identical": bool(same),
+                    **{end: {"step": step_figures(f["seconds"]), "rtt": rtt_figures(f["rtt"]),
+                             "offset": f["offset"]} for end, f in ends.items()}}
     return out
 
 
@@ -225,7 +242,7 @@ def us(seconds: float) -> str:
 def print_steps(label: str, f: dict, base: dict | None) -> None:
     s, b = f["step"], (base or f)["step"]
     rtt = f.get("rtt")
-    print(f"  {label:<34} {us(s['mean']):>8} {us(s['median']):>8} {us(s['p99']):>8} {us(s['max']):>9} "
+    print(f"  {label:<40} {us(s['mean']):>8} {us(s['median']):>8} {us(s['p99']):>8} {us(s['max']):>9} "
           f"{s['median'] / b['median']:>7,.2f} {us(s['median'] - b['median']):>8}"
           + (f"   rtt median {us(rtt['median'])}, p99 {us(rtt['p99'])}, max {us(rtt['max'])}, "
              f"last {us(rtt['last'])}" if rtt else ""))
@@ -233,7 +250,7 @@ def print_steps(label: str, f: dict, base: dict | None) -> None:
 
 def report(result: dict) -> None:
     print(f"machine: {result['machine_start']}")
-    header = (f"  {'us per step':<34} {'mean':>8} {'median':>8} {'p99':>8} {'max':>9} {'ratio':>7} "
+    header = (f"  {'us per step':<40} {'mean':>8} {'median':>8} {'p99':>8} {'max':>9} {'ratio':>7} "
               f"{'extra':>8}   (ratio, extra: the median's to the in-process baseline's; rtt in us)")
     if "link" in result:
         link = result["link"]
@@ -241,10 +258,10 @@ def report(result: dict) -> None:
         print(header)
         base = link["in_process"]
         print_steps("DelayChannel, in process", base, None)
-        for how in ("processes", "threads"):
+        for how in link["variants"]:
             for end in ("left", "right"):
-                print_steps(f"link, two {how}: {end} end", link[how][end], base)
-            print(f"  {'':<34} delivered = the DelayChannel's, bit for bit: {link[how]['bit_identical']}; "
+                print_steps(f"link, two {how}: {end}", link[how][end], base)
+            print(f"  {'':<40} delivered = the DelayChannel's, bit for bit: {link[how]['bit_identical']}; "
                   f"offset left {us(link[how]['left']['offset'])}, right {us(link[how]['right']['offset'])} us")
     if "device" in result:
         device = result["device"]
@@ -253,7 +270,7 @@ def report(result: dict) -> None:
         print(header)
         print_steps("HSI FMU, in process", device["in_process"], None)
         print_steps("DevicePort <-> device-sim", device["port"], device["in_process"])
-        print(f"  {'':<34} measurements = the HSI's, bit for bit: {device['bit_identical']}")
+        print(f"  {'':<40} measurements = the HSI's, bit for bit: {device['bit_identical']}")
     if "split" in result:
         split = result["split"]
         whole, halves = split["whole"], split["split"]
