@@ -18,7 +18,9 @@ baseline, in one run.
    (lock-step, both halves ``telecosim run`` processes over loopback) against ``telecosim run
    configs/eye_surgery.toml`` for the same span: steps per second of the stepping loop (each
    run's ``summary.json``) and of the whole command (wall time: start-up, build check,
-   connection and writing included).
+   connection and writing included); the halves as shipped (``delay_steps`` N = 10: a half
+   may run up to 10 points ahead of its peer) and with N = 1
+   (``--set components.channel.delay_steps=1``: every step waits for the peer).
 
 ``rtt`` is the link's (and the port's) estimate of the smallest round trip seen so far (the
 NTP minimum filter, docs/deploy.md), a running minimum: its median, p99 and max over the steps
@@ -65,6 +67,9 @@ from orchestrator.paths import CONFIGS_DIR  # noqa: E402
 H = 1e-3
 DEVICE_OUTPUTS = ["x_m", "xdot_m", "x_handle", "xdot_handle"]
 PARTS = ("link", "device", "split")
+#: The split-run commands: as shipped (N = 10 steps each way: a half may run up to 10 points
+#: ahead of its peer) and with N = 1 (each step waits for the peer's packet of the step before)
+SPLITS = {"N = 10": [], "N = 1": ["--set=components.channel.delay_steps=1"]}
 
 
 def machine() -> str:
@@ -229,10 +234,12 @@ def bench_split(stop: float) -> dict:
         tmp = Path(tmp)
         whole = command(["run", str(CONFIGS_DIR / "eye_surgery.toml"), "--no-plots", *span], tmp / "whole")
         whole.update(summary(tmp / "whole" / "summary.json"))
-        split = command(["split-run", str(CONFIGS_DIR / "deployed"), *span], tmp / "split")
-        split.update({side: summary(tmp / "split" / side / "summary.json") for side in ("operator", "patient")})
-        split["steps"] = split["operator"]["steps"]
-    return {"stop": stop, "whole": whole, "split": split}
+        splits = {}
+        for name, extra in SPLITS.items():
+            split = command(["split-run", str(CONFIGS_DIR / "deployed"), *span, *extra], tmp / name)
+            split.update({side: summary(tmp / name / side / "summary.json") for side in ("operator", "patient")})
+            splits[name] = split
+    return {"stop": stop, "whole": whole, "split": splits}
 
 
 def us(seconds: float) -> str:
@@ -273,15 +280,16 @@ def report(result: dict) -> None:
         print(f"  {'':<40} measurements = the HSI's, bit for bit: {device['bit_identical']}")
     if "split" in result:
         split = result["split"]
-        whole, halves = split["whole"], split["split"]
-        print(f"\nsplit eye loop: {halves['steps']:,} points (simulation.stop = {split['stop']:g} s)")
-        print(f"  {'':<50} {'steps/s':>10} {'us/step':>8} {'ratio':>7} {'command s':>10} {'ratio':>7}")
+        whole = split["whole"]
+        print(f"\nsplit eye loop: {whole['steps']:,} points (simulation.stop = {split['stop']:g} s); ratio: "
+              "the whole loop's steps/s to this, this command's wall time to the whole loop's")
+        print(f"  {'':<58} {'steps/s':>10} {'us/step':>8} {'ratio':>7} {'command s':>10} {'ratio':>7}")
         rows = [("telecosim run configs/eye_surgery.toml", whole["steps_per_s"], whole["wall_s"])]
-        rows += [(f"telecosim split-run configs/deployed: {side}", halves[side]["steps_per_s"], halves["wall_s"])
-                 for side in ("operator", "patient")]
+        rows += [(f"telecosim split-run configs/deployed, {name}: {side}", halves[side]["steps_per_s"],
+                  halves["wall_s"]) for name, halves in split["split"].items() for side in ("operator", "patient")]
         for label, rate, wall in rows:
-            print(f"  {label:<50} {rate:>10,.0f} {1e6 / rate:>8.1f} {whole['steps_per_s'] / rate:>7,.1f} {wall:>10.2f} "
-                  f"{wall / whole['wall_s']:>7.1f}")
+            print(f"  {label:<58} {rate:>10,.0f} {1e6 / rate:>8.1f} {whole['steps_per_s'] / rate:>7,.1f} "
+                  f"{wall:>10.2f} {wall / whole['wall_s']:>7.1f}")
     print(f"\nmachine at the end: {result['machine_end']}")
 
 
