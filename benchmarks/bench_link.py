@@ -61,11 +61,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from orchestrator.build import build_component  # noqa: E402
+from orchestrator.device_sim import MEASUREMENT  # noqa: E402
 from orchestrator.fmu import Fmu  # noqa: E402
 from orchestrator.paths import CONFIGS_DIR  # noqa: E402
 
 H = 1e-3
-DEVICE_OUTPUTS = ["x_m", "xdot_m", "x_handle", "xdot_handle"]
 PARTS = ("link", "device", "split")
 #: The split-run commands: as shipped (N = 10 steps each way: a half may run up to 10 points
 #: ahead of its peer) and with N = 1 (each step waits for the peer's packet of the step before)
@@ -193,16 +193,15 @@ def start_device_sim() -> tuple:
 def bench_device(steps: int) -> dict:
     rng = np.random.default_rng(2)
     forces = {"f_m": rng.normal(0, 1, steps), "f_h": rng.normal(0, 1, steps)}
-    build_component("HSI")
     with Fmu(build_component("HSI").fmu) as archive:
         hsi = archive.instance("hsi")
-        expected, hsi_seconds = timed_loop(hsi, forces, DEVICE_OUTPUTS)
+        expected, hsi_seconds = timed_loop(hsi, forces, list(MEASUREMENT))
         hsi.close()
     process, port = start_device_sim()
     try:
         with Fmu(build_component("DevicePort").fmu) as archive:
             inst = archive.instance("port", {"peer_port": port, "mode": "lockstep"})
-            rows, seconds = timed_loop(inst, forces, DEVICE_OUTPUTS + ["rtt"])
+            rows, seconds = timed_loop(inst, forces, list(MEASUREMENT) + ["rtt"])
             inst.close()
     finally:
         process.terminate()
@@ -213,7 +212,8 @@ def bench_device(steps: int) -> dict:
 
 
 def command(args: list, out: Path) -> dict:
-    """Run ``telecosim ARGS --out OUT`` in a fresh process: its wall time and exit status."""
+    """Run ``telecosim ARGS --out OUT`` in a fresh process: its wall time (SystemExit with its
+    output when it fails)."""
     began = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "orchestrator", *args, "--out", str(out)],
                           capture_output=True, text=True)
