@@ -20,7 +20,8 @@ baseline, in one run.
    run's ``summary.json``) and of the whole command (wall time: start-up, build check,
    connection and writing included); the halves as shipped (``delay_steps`` N = 10: a half
    may run up to 10 points ahead of its peer) and with N = 1
-   (``--set components.channel.delay_steps=1``: every step waits for the peer).
+   (``--set components.channel.delay_steps=1 --set components.channel.peer_delay_steps=1``:
+   every step waits for the peer; both, as the two ends compare both directions' N).
 
 ``rtt`` is the link's (and the port's) estimate of the smallest round trip seen so far (the
 NTP minimum filter, docs/deploy.md), a running minimum: its median, p99 and max over the steps
@@ -69,7 +70,8 @@ H = 1e-3
 PARTS = ("link", "device", "split")
 #: The split-run commands: as shipped (N = 10 steps each way: a half may run up to 10 points
 #: ahead of its peer) and with N = 1 (each step waits for the peer's packet of the step before)
-SPLITS = {"N = 10": [], "N = 1": ["--set=components.channel.delay_steps=1"]}
+SPLITS = {"N = 10": [], "N = 1": ["--set=components.channel.delay_steps=1",
+                                   "--set=components.channel.peer_delay_steps=1"]}
 
 
 def machine() -> str:
