@@ -40,8 +40,9 @@ def test_the_records_join_by_point_with_the_channel_energy_of_both_ends(tmp_path
     E_op = half(tmp_path / "operator", 6, {"scattering_l.f_m": f_m, "channel.v_l": f_m},
                 {"delay": np.where(t < 2 * H, 0.0, 0.01), "lost": np.arange(6.0),
                  "rtt": np.where(t < 2 * H, 0.0, 0.02)}, 2.0 * f_m)
+    patient_delay = 0.010 + 0.002 * (np.arange(6) % 2)  # alternating 10 and 12 ms
     E_pa = half(tmp_path / "patient", 6, {"environment.f_e": f_e, "channel.u_r": f_e},
-                {"delay": np.full(6, 0.012), "lost": np.zeros(6)}, -f_e)
+                {"delay": patient_delay, "lost": np.zeros(6)}, -f_e)
     joint = join({"operator": side("operator", tmp_path / "operator", 0),
                   "patient": side("patient", tmp_path / "patient", 0)})
     names = joint.names
@@ -60,8 +61,11 @@ def test_the_records_join_by_point_with_the_channel_energy_of_both_ends(tmp_path
     assert set(s["energy_J"]) == {"operator:channel", "patient:channel", "channel"}
     # the delay over the points after the first round trip (before it the link says 0)
     assert s["halves"]["operator"]["link"]["delay_mean"] == pytest.approx(0.01, rel=1e-12)
+    assert s["halves"]["operator"]["link"]["delay_std"] == pytest.approx(0.0, abs=1e-15)  # 0.01 at each
     assert s["halves"]["operator"]["link"]["lost"] == 5.0
     assert s["halves"]["patient"]["link"]["delay_max"] == pytest.approx(0.012, rel=1e-12)
+    # the jitter: the standard deviation of the delivered delays (1 ms for 10, 12, 10, ... ms)
+    assert s["halves"]["patient"]["link"]["delay_std"] == pytest.approx(0.001, rel=1e-9)
 
 
 def test_a_failed_side_keeps_the_others_rows_and_is_named(tmp_path):

@@ -82,7 +82,8 @@ def split_run(directory, out, realtime, engine, overrides, force):
         link = half["link"]
         delay = link.get("delay_mean")
         click.echo(f"{side}: {half['status']}, {half['steps']} steps"
-                   + (f"; delay {delay * 1e3:.3f} ms mean, {link['delay_max'] * 1e3:.3f} ms max, "
+                   + (f"; delay {delay * 1e3:.3f} ms mean, {link['delay_std'] * 1e3:.3f} ms jitter (std), "
+                      f"{link['delay_max'] * 1e3:.3f} ms max, "
                       f"{link['lost']:g} lost, {link['stale']:g} stale" if delay is not None else ""))
     for failure in summary["failed"]:
         click.echo(f"error: the {failure['side']} half failed"

@@ -319,7 +319,7 @@ def _link_figures(side: str, names: list, data) -> dict:
     rtt = column("rtt")
     timed = (rtt > 0) | np.isnan(rtt)  # the link's delay is 0 before its first round trip
     out = {}
-    for stat, reduce in (("delay", ("mean", "max")), ("age", ("max",)), ("rtt", ("last",)),
+    for stat, reduce in (("delay", ("mean", "std", "max")), ("age", ("max",)), ("rtt", ("last",)),
                          ("offset", ("last",)), ("received", ("last",)), ("lost", ("last",)),
                          ("stale", ("last",))):
         values = column(stat)
