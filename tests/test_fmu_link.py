@@ -77,7 +77,12 @@ class Peer:
         self.hash = None
 
     def receive(self):
-        data, self.link = self.sock.recvfrom(4096)
+        """The next datagram from the link (set ``link`` first; one from any other address, a
+        stray sender of another test, is skipped)."""
+        data, sender = self.sock.recvfrom(4096)
+        while self.link is not None and sender != self.link:
+            data, sender = self.sock.recvfrom(4096)
+        self.link = sender
         fields = HEADER.unpack_from(data)
         values = struct.unpack_from(f"<{fields[8]}d", data, HEADER.size)
         return fields, values, len(data)
@@ -113,10 +118,12 @@ def link_fmu(fmu):
 def connect(link_fmu, peer, name="link", hash=None, **parameters):
     """A link initialised against ``peer`` (which answers its HELLO in a thread)."""
     answered = {}
+    local = free_port()
+    peer.link = ("127.0.0.1", local)  # the peer hears this link only
     thread = threading.Thread(target=lambda: answered.update(hello=peer.answer_hello(hash)))
     thread.start()
     try:
-        inst = link_fmu.instance(name, {"peer_port": peer.port, "local_port": free_port(), **parameters})
+        inst = link_fmu.instance(name, {"peer_port": peer.port, "local_port": local, **parameters})
     finally:
         thread.join(BOUND)
     return inst, answered["hello"]
@@ -291,6 +298,22 @@ def test_realtime_delivers_the_newest_in_order_holds_on_loss_and_drops_stale(lin
     inst.close()
 
 
+def test_a_datagram_from_another_address_is_not_heard(link_fmu):
+    """The link's socket is connected to its peer: a stray sender's datagram, even a malformed
+    one that the peer's would stop the link with, is dropped, and the peer's DATA still arrive."""
+    peer = Peer()
+    inst, _ = connect(link_fmu, peer, mode="realtime", peer_timeout=BOUND)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stray:
+        stray.sendto(b"not a packet", peer.link)
+        stray.sendto(HEADER.pack(b"TCSL", 1, DATA, peer.hash, 0, time.monotonic(), math.nan, math.nan,
+                                 1, bytes(6)) + struct.pack("<d", 99.0), peer.link)
+    peer.send(DATA, 0, [7.0])
+    step_until(inst, lambda: inst.get("received") == [1.0], "took the peer's packet")
+    assert inst.get("v_l") == [7.0] and inst.get("lost", "stale") == [0.0, 0.0]
+    peer.close()
+    inst.close()
+
+
 def test_the_emulation_loses_and_reorders_as_its_seeded_draws_say(link_fmu):
     """Packets sent in one burst are read by the link's next step together; each is released at
     that time plus its drawn extra delay, so the order of release is that of the draws (seed 6:
@@ -353,12 +376,13 @@ def test_a_malformed_datagram_stops_the_step_with_a_clear_error(link_fmu, change
 
 
 def test_a_peer_with_another_configuration_is_refused_at_the_handshake(link_fmu):
-    peer = Peer()
+    peer, local = Peer(), free_port()
+    peer.link = ("127.0.0.1", local)
     thread = threading.Thread(target=peer.answer_hello, args=(identity(session="theirs"),))
     thread.start()
     inst = link_fmu.instance("link", initialize=False)
     with pytest.raises(FMICallException):
-        inst.initialize(peer_port=peer.port, local_port=free_port(), session="mine")
+        inst.initialize(peer_port=peer.port, local_port=local, session="mine")
     thread.join(BOUND)
     errors = " ".join(inst.errors())
     assert f"{identity(session='theirs'):016x} differs from this end's {identity(session='mine'):016x}" in errors

@@ -210,10 +210,19 @@ int packet_link_open(PacketLink *link, const char *peer_host, int peer_port, int
     getsockname(link->fd, (struct sockaddr *)&local, &len);
     link->local_port = ntohs(local.sin_port);
     link->peer.sin_port = htons((uint16_t)(peer_port ? peer_port : link->local_port));
-    flags = fcntl(link->fd, F_GETFL, 0);
-    fcntl(link->fd, F_SETFL, flags | O_NONBLOCK);
     snprintf(link->peer_name, sizeof link->peer_name, "%s:%d", peer_host,
              peer_port ? peer_port : link->local_port);
+    /* connected to the peer: the kernel drops datagrams from any other address, so a stray
+     * sender (another program, a half or a device port of an earlier run) cannot stop this end */
+    if (connect(link->fd, (const struct sockaddr *)&link->peer, sizeof link->peer) != 0) {
+        snprintf(link->error, sizeof link->error, "cannot address the peer %s (parameters peer_host, "
+                 "peer_port): %s", link->peer_name, strerror(errno));
+        close(link->fd);
+        link->fd = -1;
+        return -1;
+    }
+    flags = fcntl(link->fd, F_GETFL, 0);
+    fcntl(link->fd, F_SETFL, flags | O_NONBLOCK);
     return 0;
 }
 
@@ -232,7 +241,7 @@ int packet_link_send(PacketLink *link, int kind, int64_t seq, const double *valu
     p.n = n;
     if (n) memcpy(p.values, values, (size_t)n * sizeof *values);
     size = packet_encode(&p, bytes);
-    if (sendto(link->fd, bytes, size, 0, (const struct sockaddr *)&link->peer, sizeof link->peer) < 0 &&
+    if (send(link->fd, bytes, size, 0) < 0 &&
         errno != ECONNREFUSED && errno != EAGAIN && errno != EWOULDBLOCK) {
         /* a peer not up yet (ICMP refused) or a full send buffer loses the packet, as the network may */
         snprintf(link->error, sizeof link->error, "sending to %s failed: %s", link->peer_name,
