@@ -176,10 +176,24 @@ def unwritable(directory: Path) -> str | None:
     return None
 
 
-def write(directory: Path, result, plots: bool = True) -> list:
-    """Write CSV, Parquet, summary.json and (optionally) the plots of ``result`` (a
-    :class:`orchestrator.simulation.Result`: its ``times``, ``names``, ``units``, ``data``,
-    ``energy`` and ``summary``); return the paths."""
+@dataclass
+class Record:
+    """What :func:`write` writes: the times, the recorded signals (``names``, ``units``, one
+    column of ``data`` each), the energies (``energy``: name -> series) and ``summary``. A
+    co-simulation's :class:`orchestrator.simulation.Result` is one; so is a split loop's joined
+    record (:func:`orchestrator.deploy.pair.join`)."""
+
+    times: np.ndarray
+    names: list
+    units: list
+    data: np.ndarray
+    energy: dict
+    summary: dict
+
+
+def write(directory: Path, result: Record, plots: bool = True) -> list:
+    """Write CSV, Parquet, summary.json and (optionally) the plots of ``result``; return the
+    paths."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 

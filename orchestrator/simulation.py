@@ -43,16 +43,11 @@ class SimulationInterrupted(KeyboardInterrupt):
 
 
 @dataclass
-class Result:
-    """The outcome of :func:`simulate`: recorded signals, energies and the summary."""
+class Result(_results.Record):
+    """The outcome of :func:`simulate`: the record (recorded signals, energies, the summary) of
+    the run of ``system``."""
 
-    system: System
-    times: np.ndarray
-    names: list
-    units: list
-    data: np.ndarray
-    energy: dict
-    summary: dict
+    system: System | None = None
     error: Exception | None = None
     files: list = field(default_factory=list)
 
@@ -208,8 +203,8 @@ def simulate(config, overrides=(), *, engine: str = "auto", progress: bool | Non
         "error": message,
         "failure": error.details() if error is not None else None,
     }
-    result = Result(system, trace.times, plan.record_names, plan.record_units, trace.data, series,
-                    summary, error)
+    result = Result(trace.times, plan.record_names, plan.record_units, trace.data, series, summary,
+                    system=system, error=error)
     if isinstance(error, Interrupted) and raise_errors:
         raise SimulationInterrupted(message, result)
     if error is not None and raise_errors:

@@ -5,8 +5,8 @@ side's columns NaN where it has no rows and the joint summary naming it."""
 import numpy as np
 import pytest
 
-from orchestrator.deploy.pair import Joint, Side, join
-from orchestrator.results import integrate, write
+from orchestrator.deploy.pair import Side, join
+from orchestrator.results import Record, integrate, write
 
 H = 0.001
 
@@ -20,7 +20,7 @@ def half(directory, rows, signals, link_stats, share_power, failure=None):
     energy = {"E:channel": integrate(times, share_power)}
     summary = {"status": "failed" if failure else "ok", "steps": rows - 1,
                "error": failure["message"] if failure else None, "failure": failure}
-    write(directory, Joint(times, names, ["N"] * len(signals) + ["s"] * len(link_stats), data,
+    write(directory, Record(times, names, ["N"] * len(signals) + ["s"] * len(link_stats), data,
                            energy, summary), plots=False)
     return energy["E:channel"]
 

@@ -8,6 +8,7 @@ deadline after the first falls within a nanosecond of the first point's start (s
 overruns and, with a bound of 0 s, the run stops at step 1.
 """
 
+import contextlib
 import json
 import signal
 import warnings
@@ -98,19 +99,26 @@ def test_a_point_later_than_the_bound_stops_the_run_there_with_the_rows_before(f
     assert error.details() | {"kind": "late", "step": 1} == error.details()
 
 
+@contextlib.contextmanager
+def alarms(handler, every: float):
+    """SIGALRM to ``handler`` every ``every`` s of wall time while the block runs."""
+    previous = signal.signal(signal.SIGALRM, handler)
+    signal.setitimer(signal.ITIMER_REAL, every, every)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def test_a_signal_during_a_wait_loses_no_point(fmus):
     """A signal interrupts clock_nanosleep (EINTR): engine_advance returns before the point,
     Python runs the handler, the run resumes at the same deadline: same record, every point."""
     plan = plan_of(EYE, "simulation.stop=0.2")
     free = run(plan)
     calls = []
-    previous = signal.signal(signal.SIGALRM, lambda *_: calls.append(1))
-    signal.setitimer(signal.ITIMER_REAL, 0.003, 0.003)
-    try:
+    with alarms(lambda *_: calls.append(1), every=0.003):
         trace = run(plan, Realtime(speed=1.0))
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0, 0)
-        signal.signal(signal.SIGALRM, previous)
     assert calls  # the run lasts 0.2 s of wall time at least: alarms came during it
     assert trace.error is None and trace.data.tobytes() == free.data.tobytes()
     assert_invariants(trace.stats["realtime"], plan.n_steps + 1)
@@ -127,13 +135,8 @@ def test_ctrl_c_during_a_paced_run_keeps_the_rows(fmus):
         if frame is not None and frame.f_code.co_name == "run_plan" and "done" in frame.f_locals:
             raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGALRM, interrupt)
-    signal.setitimer(signal.ITIMER_REAL, 0.01, 0.01)
-    try:
+    with alarms(interrupt, every=0.01):
         trace = run(plan, Realtime(speed=1.0))
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0, 0)
-        signal.signal(signal.SIGALRM, previous)
     assert isinstance(trace.error, Interrupted)
     rows = len(trace.times)
     assert rows < plan.n_steps + 1 and trace.data.tobytes() == free.data[:rows].tobytes()

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..config import ConfigError
 from ..outputs import record, refuse_foreign
-from ..results import FILES, summary_energy, write
+from ..results import FILES, Record, summary_energy, write
 from .split import ENDS, LINK, SIDES
 
 #: What ``telecosim run`` prints (stderr) for a half before it connects (:func:`listening`)
@@ -232,21 +232,7 @@ def _read_side(side: Side):
             frame[names].to_numpy(dtype=float).reshape(len(frame), len(names)), energies)
 
 
-@dataclass(frozen=True)
-class Joint:
-    """The two halves' records joined by communication point: what
-    :func:`orchestrator.results.write` writes (``times``, ``names``, ``units``, ``data``,
-    ``energy``, ``summary``)."""
-
-    times: np.ndarray
-    names: list
-    units: list
-    data: np.ndarray
-    energy: dict
-    summary: dict
-
-
-def join(sides: dict) -> Joint:
+def join(sides: dict) -> Record:
     """The two halves' records joined by communication point (module docstring)."""
     read = {name: _read_side(side) for name, side in sides.items()}
     rows = max(len(r[0]) for r in read.values())
@@ -279,7 +265,7 @@ def join(sides: dict) -> Joint:
     if all(r in names for r in removed):  # TDPA at both ends: what their controllers removed
         energy["E:pc"] = sum(columns[names.index(r)] for r in removed)
     data = np.column_stack(columns) if columns else np.zeros((rows, 0))
-    return Joint(times, names, units, data, energy, _summary(sides, times, names, data, energy))
+    return Record(times, names, units, data, energy, _summary(sides, times, names, data, energy))
 
 
 def _summary(sides: dict, times, names, data, energy) -> dict:
