@@ -171,9 +171,9 @@ class Problem:
         The config file.
     overrides : sequence of str
         Its ``--set`` overrides.
-    doc : Document
     case : Case
     system : System
+        The validated config (its document: :attr:`doc`).
     settings : dict
         ``[optimize]`` with the class, bounds and seed of the :class:`Options`.
     indices : ConfigIndices
@@ -185,13 +185,17 @@ class Problem:
 
     config: object
     overrides: tuple
-    doc: Document
     case: Case
     system: System
     settings: dict
     indices: ConfigIndices
     prepared: object
     out: object
+
+    @property
+    def doc(self) -> Document:
+        """The config's document (the system's)."""
+        return self.system.doc
 
     @property
     def supply(self) -> tuple:
@@ -220,5 +224,4 @@ def load_problem(config, overrides=(), out=None, options: Options = Options()) -
                                        ("seed", options.seed)) if v is not None})
     indices = config_indices(case, doc)
     prepared = prepared_cost(case, doc)
-    return Problem(config, tuple(overrides), doc, case, system, settings,
-                   indices, prepared, out)
+    return Problem(config, tuple(overrides), case, system, settings, indices, prepared, out)
